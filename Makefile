@@ -1,0 +1,28 @@
+# Everything runs from a virtual environment at .venv, created on first use.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: solve test test-all clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+## Solve the bundled sample set (9-10) and print the summary table.
+solve: $(STAMP)
+	$(BIN)/jaxsat solve data/sets/9-10/*.json --batch-rollouts 512 --out results/sample
+
+## The test suite (fast tests; CI runs this).
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+## Everything, slow tests included.
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -q -m ''
+
+clean:
+	rm -rf results .pytest_cache

@@ -1,0 +1,132 @@
+"""The feasibility checker: plain NumPy/Python in float64, sharing no code with the JAX search.
+
+It is the last word on every schedule jaxsat writes: `solve` refuses to write a schedule this module
+rejects, and the value in every result file is the one computed here. Because it must catch bugs in
+the search, it re-derives every constraint from the instance rather than trusting any number the
+schedule carries (only `start` times are taken from the schedule, and they are checked).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .instance import Instance
+
+SCHEDULE_FORMAT = "jaxsat.schedule.v1"
+
+# Seconds and budget units: a start exactly at its bound may come back from JSON a few ulps off.
+ABS_TOL = 1e-6
+REL_TOL = 1e-9
+
+
+def tolerance(x: float) -> float:
+    """Allowed excess over a bound of magnitude x."""
+    return ABS_TOL + REL_TOL * abs(x)
+
+
+@dataclass
+class CheckReport:
+    """What the checker found: every violation, the recomputed value and per-orbit usage."""
+
+    feasible: bool
+    value: float
+    violations: list[str] = field(default_factory=list)
+    memory_used: list[float] = field(default_factory=list)  # [M]
+    energy_used: list[float] = field(default_factory=list)  # [M]
+    observations: int = 0
+
+
+def expected_value(inst: Instance, observed: list[list[int]]) -> float:
+    """Sum_i w_i (1 - prod_{k: i observed in k} (1 - p_i^k)); `observed[k]` = window ids in orbit k."""
+    fail = np.ones(inst.num_tasks)
+    for orbit, windows in zip(inst.orbits, observed):
+        for j in windows:
+            fail[orbit.task[j]] *= 1.0 - orbit.p[j]
+    return float(np.sum(inst.profit * (1.0 - fail)))
+
+
+def check_schedule(inst: Instance, schedule: dict) -> CheckReport:
+    """Check a parsed `jaxsat.schedule.v1` dict against `inst`; never raises on bad content."""
+    bad: list[str] = []
+    if not isinstance(schedule, dict):
+        return CheckReport(False, 0.0, ["$: schedule is not a JSON object"])
+    if schedule.get("format") != SCHEDULE_FORMAT:
+        bad.append(f"$.format: expected {SCHEDULE_FORMAT!r}, got {schedule.get('format')!r}")
+    if schedule.get("instance") != inst.name:
+        bad.append(f"$.instance: schedule is for {schedule.get('instance')!r}, instance is {inst.name!r}")
+    orbits = schedule.get("orbits")
+    if not isinstance(orbits, list) or len(orbits) != inst.num_orbits:
+        got = len(orbits) if isinstance(orbits, list) else type(orbits).__name__
+        bad.append(f"$.orbits: expected a list of {inst.num_orbits} orbits, got {got}")
+        return CheckReport(False, 0.0, bad)
+
+    observed: list[list[int]] = []
+    memory_used, energy_used = [], []
+    for k, (orbit, seq) in enumerate(zip(inst.orbits, orbits)):
+        chosen, mem, energy = _check_orbit(inst, k, orbit, seq, bad)
+        observed.append(chosen)
+        memory_used.append(mem)
+        energy_used.append(energy)
+
+    value = expected_value(inst, observed)
+    claimed = schedule.get("expected_value")
+    if claimed is not None:
+        if isinstance(claimed, bool) or not isinstance(claimed, (int, float)) or abs(claimed - value) > 1e-6 * max(1.0, abs(value)):
+            bad.append(f"$.expected_value: schedule claims {claimed!r}, recomputed {value:.9g}")
+    return CheckReport(not bad, value, bad, memory_used, energy_used, sum(len(c) for c in observed))
+
+
+def _check_orbit(inst: Instance, k: int, orbit, seq, bad: list[str]) -> tuple[list[int], float, float]:
+    path = f"$.orbits[{k}]"
+    if not isinstance(seq, list):
+        bad.append(f"{path}: expected a list of observations")
+        return [], 0.0, 0.0
+    chosen: list[int] = []
+    starts: list[float] = []
+    seen_tasks: set[int] = set()
+    for pos, obs in enumerate(seq):
+        p = f"{path}[{pos}]"
+        if not isinstance(obs, dict):
+            bad.append(f"{p}: expected an object with window, task, start")
+            continue
+        j, task, start = obs.get("window"), obs.get("task"), obs.get("start")
+        if isinstance(j, bool) or not isinstance(j, int) or not 0 <= j < orbit.num_windows:
+            bad.append(f"{p}.window: {j!r} is not a window of orbit {k} (0..{orbit.num_windows - 1})")
+            continue
+        if isinstance(start, bool) or not isinstance(start, (int, float)) or not np.isfinite(start):
+            bad.append(f"{p}.start: expected a finite number, got {start!r}")
+            continue
+        if task != int(orbit.task[j]):
+            bad.append(f"{p}.task: window {j} observes task {int(orbit.task[j])}, schedule says {task!r}")
+        if int(orbit.task[j]) in seen_tasks:
+            bad.append(f"{p}: task {int(orbit.task[j])} observed twice in orbit {k}")
+        seen_tasks.add(int(orbit.task[j]))
+        start = float(start)
+        if start < orbit.start[j] - tolerance(orbit.start[j]):
+            bad.append(f"{p}.start: {start:.9g} is before window {j} opens at {orbit.start[j]:.9g}")
+        if start > orbit.latest_start[j] + tolerance(orbit.latest_start[j]):
+            bad.append(
+                f"{p}.start: {start:.9g} + duration {orbit.duration[j]:.9g} ends after window {j} closes at {orbit.end[j]:.9g}"
+            )
+        if chosen:
+            a = chosen[-1]
+            ready = starts[-1] + orbit.duration[a] + orbit.setup_time[a, j]
+            if start < ready - tolerance(ready):
+                bad.append(
+                    f"{p}.start: {start:.9g} is before {ready:.9g} = start of window {a} + its duration"
+                    f" + setup_time[{a}][{j}] (time order / setup)"
+                )
+        chosen.append(j)
+        starts.append(start)
+
+    observed_seconds = float(sum(orbit.duration[j] for j in chosen))
+    mem = orbit.memory_rate * observed_seconds
+    slew = float(sum(orbit.slew_energy[a, b] for a, b in zip(chosen, chosen[1:])))
+    energy = orbit.energy_rate * observed_seconds + slew
+    if mem > orbit.memory_capacity + tolerance(orbit.memory_capacity):
+        bad.append(f"{path}: memory {mem:.9g} exceeds capacity {orbit.memory_capacity:.9g}")
+    if energy > orbit.energy_capacity + tolerance(orbit.energy_capacity):
+        bad.append(f"{path}: energy {energy:.9g} (observation + slew) exceeds capacity {orbit.energy_capacity:.9g}")
+    return chosen, mem, energy

@@ -1,0 +1,63 @@
+"""Solver settings from TOML files (`configs/*.toml`, read with the standard library's tomllib).
+
+Precedence: built-in defaults < `--config FILE` < command-line flags. A bad file is reported with
+the file and the dotted key, like instance errors.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from .instance import InstanceError
+from .search import VARIANTS
+
+DEFAULTS: dict = {
+    "variant": "max",
+    "c": 10.0,
+    "simulations": 256,
+    "batch_rollouts": 512,
+    "seed": 0,
+    "normalize": False,
+}
+
+_TYPES = {"variant": str, "c": (int, float), "simulations": int, "batch_rollouts": int, "seed": int, "normalize": bool}
+
+
+class ConfigError(InstanceError):
+    """A bad config file (same shape as an instance error: file, key, message)."""
+
+
+def load_config(path: str | Path) -> dict:
+    """The `[solve]` table of a config file, validated; keys are those of DEFAULTS."""
+    file = str(path)
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as e:
+        raise ConfigError(file, "$", f"cannot read: {e.strerror or e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(file, "$", f"not valid TOML: {e}") from None
+    unknown = set(data) - {"solve"}
+    if unknown:
+        raise ConfigError(file, sorted(unknown)[0], "unknown table (only [solve] is read)")
+    table = data.get("solve", {})
+    out = {}
+    for key, value in table.items():
+        if key not in _TYPES:
+            raise ConfigError(file, f"solve.{key}", f"unknown key (allowed: {', '.join(_TYPES)})")
+        out[key] = validate_setting(key, value, lambda msg, k=key: ConfigError(file, f"solve.{k}", msg))
+    return out
+
+
+def validate_setting(key: str, value, error):
+    """Check one setting's type and range; `error(msg)` builds the exception to raise."""
+    want = _TYPES[key]
+    if isinstance(value, bool) and want is not bool or not isinstance(value, want):
+        raise error(f"expected {want.__name__ if isinstance(want, type) else 'a number'}, got {value!r}")
+    if key == "variant" and value not in VARIANTS:
+        raise error(f"must be one of {', '.join(VARIANTS)}, got {value!r}")
+    if key in ("simulations", "batch_rollouts") and value < 1:
+        raise error(f"must be >= 1, got {value}")
+    if key == "c" and not 0 <= value < float("inf"):
+        raise error(f"must be a finite number >= 0, got {value}")
+    return float(value) if key == "c" else value

@@ -1,0 +1,275 @@
+"""Instance files (`jaxsat.instance.v1`): load, validate, and hold as plain NumPy.
+
+This is the first stage of the data flow: a JSON file becomes an `Instance` of float64 NumPy arrays.
+Every later stage (padding for JAX, the NumPy checker, the generator's writer) reads this one class.
+
+Validation is strict on purpose: a scheduling tool that silently accepts a typo in a budget field
+produces schedules that are "feasible" for a problem nobody posed. Every failure raises
+`InstanceError` naming the file and the JSON path of the bad field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMAT = "jaxsat.instance.v1"
+
+_TOP_KEYS = {"format", "name", "profit", "orbits"}
+_ORBIT_KEYS = {
+    "memory_capacity",
+    "memory_rate",
+    "energy_capacity",
+    "energy_rate",
+    "windows",
+    "setup_time",
+    "slew_energy",
+}
+_WINDOW_KEYS = {"task", "start", "end", "p", "duration"}
+
+
+class InstanceError(ValueError):
+    """A bad instance file: `file`, the JSON `path` of the offending field, and what is wrong."""
+
+    def __init__(self, file: str, path: str, message: str):
+        self.file = file
+        self.path = path
+        self.message = message
+        super().__init__(f"{file}: {path}: {message}")
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """One orbit's windows and budgets. W = number of windows in this orbit."""
+
+    memory_capacity: float
+    memory_rate: float
+    energy_capacity: float
+    energy_rate: float
+    task: np.ndarray  # [W] int64, task observed by each window
+    start: np.ndarray  # [W] float64, earliest start of the observation
+    end: np.ndarray  # [W] float64, the observation must be over by then
+    duration: np.ndarray  # [W] float64, observation length (end - start for fixed windows)
+    latest_start: np.ndarray  # [W] float64, start + slack; equals `start` exactly for fixed windows
+    p: np.ndarray  # [W] float64, probability the observation succeeds (cloud free)
+    setup_time: np.ndarray  # [W, W] float64, seconds from end of a to start of b
+    slew_energy: np.ndarray  # [W, W] float64, energy of the a -> b slew
+
+    @property
+    def num_windows(self) -> int:
+        return int(self.task.shape[0])
+
+
+@dataclass(frozen=True)
+class Instance:
+    """A whole m-SatCSP instance. n = number of tasks, M = number of orbits."""
+
+    name: str
+    profit: np.ndarray  # [n] float64, > 0
+    orbits: tuple[Orbit, ...]  # M orbits in time order
+    source: str = "<memory>"  # where it was read from, for messages
+
+    @property
+    def num_tasks(self) -> int:
+        return int(self.profit.shape[0])
+
+    @property
+    def num_orbits(self) -> int:
+        return len(self.orbits)
+
+    @property
+    def max_windows(self) -> int:
+        return max((o.num_windows for o in self.orbits), default=0)
+
+
+class _Reader:
+    """Walks the parsed JSON, tracking the JSON path for error messages."""
+
+    def __init__(self, file: str):
+        self.file = file
+
+    def fail(self, path: str, message: str):
+        raise InstanceError(self.file, path, message)
+
+    def obj(self, value: Any, path: str, allowed: set[str], required: set[str]) -> dict:
+        if not isinstance(value, dict):
+            self.fail(path, f"expected an object, got {_kind(value)}")
+        for key in sorted(required - value.keys()):
+            self.fail(f"{path}.{key}", "missing")
+        for key in sorted(value.keys() - allowed):
+            self.fail(f"{path}.{key}", f"unknown field (allowed: {', '.join(sorted(allowed))})")
+        return value
+
+    def number(self, value: Any, path: str, minimum: float | None = None) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(path, f"expected a number, got {_kind(value)}")
+        x = float(value)
+        if not math.isfinite(x):
+            self.fail(path, f"must be finite, got {value!r}")
+        if minimum is not None and x < minimum:
+            self.fail(path, f"must be >= {minimum:g}, got {value!r}")
+        return x
+
+    def integer(self, value: Any, path: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            self.fail(path, f"expected an integer, got {_kind(value)} {value!r}")
+        return int(value)
+
+    def array(self, value: Any, path: str) -> list:
+        if not isinstance(value, list):
+            self.fail(path, f"expected an array, got {_kind(value)}")
+        return value
+
+    def matrix(self, value: Any, path: str, size: int) -> np.ndarray:
+        rows = self.array(value, path)
+        if len(rows) != size:
+            self.fail(path, f"must be {size} x {size} (one row per window), got {len(rows)} rows")
+        if all(isinstance(row, list) and len(row) == size for row in rows) and not any(
+            type(x) not in (int, float) for row in rows for x in row
+        ):
+            out = np.array(rows, dtype=np.float64).reshape(size, size)
+            if np.all(np.isfinite(out)) and np.all(out >= 0):
+                return out  # fast path; otherwise the walk below names the bad entry
+        out = np.zeros((size, size))
+        for a, row in enumerate(rows):
+            row = self.array(row, f"{path}[{a}]")
+            if len(row) != size:
+                self.fail(f"{path}[{a}]", f"must have {size} entries (one per window), got {len(row)}")
+            for b, x in enumerate(row):
+                out[a, b] = self.number(x, f"{path}[{a}][{b}]", minimum=0.0)
+        return out
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "null"
+    return {bool: "boolean", int: "integer", float: "number", str: "string", list: "array", dict: "object"}.get(
+        type(value), type(value).__name__
+    )
+
+
+def parse_instance(data: Any, file: str = "<memory>") -> Instance:
+    """Validate parsed JSON `data` and build an `Instance`; raises `InstanceError`."""
+    r = _Reader(file)
+    top = r.obj(data, "$", _TOP_KEYS, _TOP_KEYS)
+    if top["format"] != FORMAT:
+        r.fail("$.format", f"expected {FORMAT!r}, got {top['format']!r}")
+    name = top["name"]
+    if not isinstance(name, str) or not name.strip():
+        r.fail("$.name", f"expected a non-empty string, got {_kind(name)}")
+    if any(ch in name for ch in '/\\\0') or name in {".", ".."}:
+        r.fail("$.name", f"must be usable as a file name, got {name!r}")
+
+    profit_list = r.array(top["profit"], "$.profit")
+    if not profit_list:
+        r.fail("$.profit", "needs at least one task")
+    profit = np.array([r.number(w, f"$.profit[{i}]") for i, w in enumerate(profit_list)])
+    for i, w in enumerate(profit):
+        if w <= 0:
+            r.fail(f"$.profit[{i}]", f"must be > 0, got {w:g}")
+    n = len(profit)
+
+    orbit_list = r.array(top["orbits"], "$.orbits")
+    if not orbit_list:
+        r.fail("$.orbits", "needs at least one orbit")
+    orbits = tuple(_parse_orbit(r, o, f"$.orbits[{k}]", n) for k, o in enumerate(orbit_list))
+    return Instance(name=name, profit=profit, orbits=orbits, source=file)
+
+
+def _parse_orbit(r: _Reader, value: Any, path: str, n: int) -> Orbit:
+    o = r.obj(value, path, _ORBIT_KEYS, _ORBIT_KEYS)
+    budgets = {k: r.number(o[k], f"{path}.{k}", minimum=0.0) for k in sorted(_ORBIT_KEYS - {"windows", "setup_time", "slew_energy"})}
+    windows = r.array(o["windows"], f"{path}.windows")
+    size = len(windows)
+    task = np.zeros(size, dtype=np.int64)
+    start, end, duration, latest, p = (np.zeros(size) for _ in range(5))
+    seen: dict[int, int] = {}
+    for j, w in enumerate(windows):
+        wp = f"{path}.windows[{j}]"
+        w = r.obj(w, wp, _WINDOW_KEYS, _WINDOW_KEYS - {"duration"})
+        i = r.integer(w["task"], f"{wp}.task")
+        if not 0 <= i < n:
+            r.fail(f"{wp}.task", f"task index {i} out of range 0..{n - 1}")
+        if i in seen:
+            r.fail(f"{wp}.task", f"task {i} already has window {seen[i]} in this orbit (at most one per orbit)")
+        seen[i] = j
+        ws = r.number(w["start"], f"{wp}.start")
+        we = r.number(w["end"], f"{wp}.end")
+        if ws > we:
+            r.fail(f"{wp}.end", f"end {we:g} is before start {ws:g}")
+        prob = r.number(w["p"], f"{wp}.p", minimum=0.0)
+        if prob > 1.0:
+            r.fail(f"{wp}.p", f"must be <= 1, got {prob:g}")
+        if "duration" in w:
+            d = r.number(w["duration"], f"{wp}.duration", minimum=0.0)
+            if d > (we - ws) + 1e-9 * max(1.0, abs(we)):  # slack for decimal rounding of the bounds
+                r.fail(f"{wp}.duration", f"{d:g} does not fit in the window [{ws:g}, {we:g}]")
+            # max(): `we - d` can round below `ws` when d == we - ws.
+            ls = max(ws, we - d)
+        else:
+            d, ls = we - ws, ws
+        task[j], start[j], end[j], duration[j], latest[j], p[j] = i, ws, we, d, ls, prob
+    return Orbit(
+        task=task,
+        start=start,
+        end=end,
+        duration=duration,
+        latest_start=latest,
+        p=p,
+        setup_time=r.matrix(o["setup_time"], f"{path}.setup_time", size),
+        slew_energy=r.matrix(o["slew_energy"], f"{path}.slew_energy", size),
+        **budgets,
+    )
+
+
+def load_instance(path: str | Path) -> Instance:
+    """Read and validate one instance file; raises `InstanceError` naming the file and field."""
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise InstanceError(file, "$", f"cannot read: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise InstanceError(file, "$", "not UTF-8 text") from None
+    try:
+        data = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as e:
+        raise InstanceError(file, "$", f"not valid JSON: {e.msg} at line {e.lineno} column {e.colno}") from None
+    except ValueError as e:  # NaN / Infinity literals
+        raise InstanceError(file, "$", str(e)) from None
+    return parse_instance(data, file)
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"non-finite literal {name} is not allowed")
+
+
+def instance_to_json(inst: Instance) -> dict:
+    """The `jaxsat.instance.v1` dict of an instance (fixed windows omit `duration`)."""
+    orbits = []
+    for o in inst.orbits:
+        windows = []
+        for j in range(o.num_windows):
+            w = {"task": int(o.task[j]), "start": float(o.start[j]), "end": float(o.end[j]), "p": float(o.p[j])}
+            if o.latest_start[j] != o.start[j] or o.duration[j] != o.end[j] - o.start[j]:
+                w["duration"] = float(o.duration[j])
+            windows.append(w)
+        orbits.append(
+            {
+                "memory_capacity": o.memory_capacity,
+                "memory_rate": o.memory_rate,
+                "energy_capacity": o.energy_capacity,
+                "energy_rate": o.energy_rate,
+                "windows": windows,
+                "setup_time": o.setup_time.tolist(),
+                "slew_energy": o.slew_energy.tolist(),
+            }
+        )
+    return {"format": FORMAT, "name": inst.name, "profit": inst.profit.tolist(), "orbits": orbits}

@@ -1,0 +1,109 @@
+"""Padded arrays: an `Instance` becomes fixed-shape float32 JAX arrays (a `Problem`).
+
+Instances of different sizes are padded up to a shape *bucket* so that one compiled search serves
+many files, and a batch of K problems of one bucket is stacked along a leading axis for `vmap`.
+Padding never changes the search: padded windows are never legal, padded tasks have zero profit,
+and the episode ends after the instance's own last orbit (`num_orbits`), so padded orbits are
+never entered. Times are shifted to start at each orbit's first window so float32 keeps ~1 ms
+resolution even when the file counts seconds from midnight.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import chex
+import jax.numpy as jnp
+import numpy as np
+
+from .instance import Instance
+
+BUCKET_STEP = 8  # round every padded dimension up to a multiple of this
+
+
+@chex.dataclass(frozen=True)
+class Problem:
+    """One padded instance. M, W, N = padded orbits, windows per orbit, tasks. A batch adds [K]."""
+
+    profit: chex.Array  # [N] float32, 0 for padded tasks
+    num_orbits: chex.Array  # [] int32, real number of orbits; the episode ends after orbit num_orbits-1
+    task: chex.Array  # [M, W] int32, task of each window (0 for padding; masked by `valid`)
+    valid: chex.Array  # [M, W] bool, real window
+    start: chex.Array  # [M, W] float32, earliest start, relative to the orbit's first window
+    latest: chex.Array  # [M, W] float32, latest start (= start for fixed windows), same origin
+    duration: chex.Array  # [M, W] float32, observation seconds
+    p: chex.Array  # [M, W] float32, success probability
+    setup: chex.Array  # [M, W, W] float32, setup_time[a][b]
+    slew: chex.Array  # [M, W, W] float32, slew_energy[a][b]
+    memory_capacity: chex.Array  # [M] float32
+    memory_rate: chex.Array  # [M] float32
+    energy_capacity: chex.Array  # [M] float32
+    energy_rate: chex.Array  # [M] float32
+
+
+def _round_up(x: int) -> int:
+    return max(BUCKET_STEP, -(-x // BUCKET_STEP) * BUCKET_STEP)
+
+
+def bucket_shape(inst: Instance) -> tuple[int, int, int]:
+    """(M, W, N) padded sizes for `inst`: orbits, windows per orbit, tasks."""
+    return _round_up(inst.num_orbits), _round_up(inst.max_windows), _round_up(inst.num_tasks)
+
+
+def pad_instance(inst: Instance, shape: tuple[int, int, int] | None = None) -> Problem:
+    """Pad `inst` to `shape` (default: its own bucket) as NumPy-backed `Problem` fields."""
+    m_pad, w_pad, n_pad = shape or bucket_shape(inst)
+    if inst.num_orbits > m_pad or inst.max_windows > w_pad or inst.num_tasks > n_pad:
+        raise ValueError(f"{inst.name} does not fit shape {(m_pad, w_pad, n_pad)}")
+    f32 = np.float32
+    profit = np.zeros(n_pad, f32)
+    profit[: inst.num_tasks] = inst.profit
+    task = np.zeros((m_pad, w_pad), np.int32)
+    valid = np.zeros((m_pad, w_pad), bool)
+    start = np.zeros((m_pad, w_pad), f32)
+    latest = np.full((m_pad, w_pad), -1.0, f32)
+    duration, p = np.zeros((m_pad, w_pad), f32), np.zeros((m_pad, w_pad), f32)
+    setup, slew = np.zeros((m_pad, w_pad, w_pad), f32), np.zeros((m_pad, w_pad, w_pad), f32)
+    budgets = np.zeros((4, m_pad), f32)
+    for k, o in enumerate(inst.orbits):
+        w = o.num_windows
+        origin = o.start.min() if w else 0.0
+        task[k, :w] = o.task
+        valid[k, :w] = True
+        start[k, :w] = o.start - origin
+        latest[k, :w] = o.latest_start - origin
+        duration[k, :w] = o.duration
+        p[k, :w] = o.p
+        setup[k, :w, :w] = o.setup_time
+        slew[k, :w, :w] = o.slew_energy
+        budgets[:, k] = (o.memory_capacity, o.memory_rate, o.energy_capacity, o.energy_rate)
+    return Problem(
+        profit=profit,
+        num_orbits=np.int32(inst.num_orbits),
+        task=task,
+        valid=valid,
+        start=start,
+        latest=latest,
+        duration=duration,
+        p=p,
+        setup=setup,
+        slew=slew,
+        memory_capacity=budgets[0],
+        memory_rate=budgets[1],
+        energy_capacity=budgets[2],
+        energy_rate=budgets[3],
+    )
+
+
+def stack_problems(problems: Sequence[Problem]) -> Problem:
+    """Stack K problems of one shape into a batched `Problem` with a leading [K] axis (JAX arrays)."""
+    fields = problems[0].keys()
+    return Problem(**{f: jnp.asarray(np.stack([np.asarray(pr[f]) for pr in problems])) for f in fields})
+
+
+def group_by_bucket(instances: Sequence[Instance]) -> dict[tuple[int, int, int], list[int]]:
+    """Indices of `instances` grouped by bucket shape, in first-seen order."""
+    groups: dict[tuple[int, int, int], list[int]] = {}
+    for i, inst in enumerate(instances):
+        groups.setdefault(bucket_shape(inst), []).append(i)
+    return groups

@@ -1,0 +1,29 @@
+"""Versions and machine facts recorded in every result file."""
+
+from __future__ import annotations
+
+import os
+import platform
+from functools import lru_cache
+from importlib import metadata
+
+
+def _version(dist: str) -> str:
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+@lru_cache(maxsize=1)
+def runtime_info() -> dict:
+    import jax
+
+    return {
+        "versions": {
+            name: _version(name) for name in ("jaxsat", "jax", "jaxlib", "numpy", "chex", "mctx")
+        }
+        | {"python": platform.python_version()},
+        "devices": [str(d) for d in jax.devices()],
+        "cpu_count": os.cpu_count(),
+    }

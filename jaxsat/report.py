@@ -1,0 +1,67 @@
+"""Writing results: atomic files, `summary.csv`, and the table printed after a solve."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "seconds", "feasible", "winner")
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write `text` to `path` through a temporary file and a rename: never a half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json(path: Path, data: dict) -> None:
+    write_atomic(path, json.dumps(data, indent=1) + "\n")
+
+
+def summary_rows(results, normalize: bool = False) -> list[dict]:
+    rows = []
+    for r in results:
+        value = r.report.value
+        if normalize:
+            value /= float(r.instance.profit.sum())
+        rows.append(
+            {
+                "instance": r.instance.name,
+                "variant": r.document["solver"]["variant"],
+                "value": f"{value:.6f}",
+                "rollouts": r.rollouts,
+                "seconds": f"{r.seconds:.4f}",
+                "feasible": r.report.feasible,
+                "winner": r.winner,
+            }
+        )
+    return rows
+
+
+def summary_csv(rows: Sequence[dict]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def table(rows: Sequence[dict], columns: Sequence[str] = SUMMARY_COLUMNS) -> str:
+    """A plain aligned text table."""
+    cells = [list(columns)] + [[str(row[c]) for c in columns] for row in rows]
+    widths = [max(len(line[i]) for line in cells) for i in range(len(columns))]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(line, widths)).rstrip() for line in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)

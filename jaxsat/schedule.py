@@ -1,0 +1,86 @@
+"""From the search's action sequence to a `jaxsat.schedule.v1` document.
+
+The search decides in float32 on padded arrays; here the chosen window sequence is replayed on the
+original float64 instance to get exact start times (earliest feasible start, as the env does). If a
+float32 rounding let through an observation that float64 rejects, that observation is dropped and
+counted in `repaired`; the checker then has the final word.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .check import SCHEDULE_FORMAT, tolerance
+from .instance import Instance
+
+
+@dataclass
+class Plan:
+    """Per orbit, the observations as (window, start) in execution order."""
+
+    orbits: list[list[tuple[int, float]]]
+    repaired: int = 0  # observations dropped because float64 found them infeasible
+
+    @property
+    def windows(self) -> list[list[int]]:
+        return [[j for j, _ in seq] for seq in self.orbits]
+
+
+def decode_actions(inst: Instance, actions, end_action: int) -> list[list[int]]:
+    """Split an action sequence (windows 0..W-1, `end_action` = end orbit, -1 = padding) per orbit."""
+    out: list[list[int]] = [[] for _ in range(inst.num_orbits)]
+    k = 0
+    for a in np.asarray(actions).tolist():
+        if a < 0 or k >= inst.num_orbits:
+            break
+        if a == end_action:
+            k += 1
+        else:
+            out[k].append(int(a))
+    return out
+
+
+def realize(inst: Instance, windows: list[list[int]]) -> Plan:
+    """Earliest start times in float64, dropping any observation that does not fit."""
+    plan, repaired = [], 0
+    for orbit, seq in zip(inst.orbits, windows):
+        kept: list[tuple[int, float]] = []
+        mem = energy = 0.0
+        ready, last = -np.inf, None
+        for j in seq:
+            setup = orbit.setup_time[last, j] if last is not None else 0.0
+            slew = orbit.slew_energy[last, j] if last is not None else 0.0
+            start = float(min(max(orbit.start[j], ready + setup), orbit.latest_start[j]))
+            d = orbit.duration[j]
+            # The checker's tolerance: decimal bounds like [294.1, 305.7] vs a budget of 11.6.
+            fits = (
+                start <= orbit.latest_start[j] + tolerance(orbit.latest_start[j])
+                and all(j != i for i, _ in kept)
+                and mem + orbit.memory_rate * d <= orbit.memory_capacity + tolerance(orbit.memory_capacity)
+                and energy + orbit.energy_rate * d + slew <= orbit.energy_capacity + tolerance(orbit.energy_capacity)
+            )
+            if not fits:
+                repaired += 1
+                continue
+            kept.append((j, float(start)))
+            mem += orbit.memory_rate * d
+            energy += orbit.energy_rate * d + slew
+            ready, last = start + d, j
+        plan.append(kept)
+    return Plan(plan, repaired)
+
+
+def schedule_document(inst: Instance, plan: Plan, value: float, solver: dict) -> dict:
+    """The `jaxsat.schedule.v1` dict; `value` must be the checker's."""
+    return {
+        "format": SCHEDULE_FORMAT,
+        "instance": inst.name,
+        "expected_value": value,
+        "orbits": [
+            [{"window": j, "task": int(orbit.task[j]), "start": start} for j, start in seq]
+            for orbit, seq in zip(inst.orbits, plan.orbits)
+        ],
+        "solver": solver,
+    }

@@ -1,0 +1,176 @@
+"""Batched MCTS over the window graph, average and max variants (Norman & Rivest).
+
+One simulation, top to bottom:
+  1. select: from the root, follow UCT (unvisited legal children first, in random order) until an
+     unexpanded action or a terminal node;
+  2. expand: write the new child into slot `simulation + 1`;
+  3. evaluate: B uniformly random rollouts from it, run as one vectorised batch;
+  4. back up: every ancestor gains B visits and the B values' sum (average) and keeps the best value
+     with the key of the rollout that reached it (max).
+
+UCT score of child j under parent N:  avg: S_j / n_j + c sqrt(ln N / n_j);  max: W_j + c sqrt(ln N / n_j),
+with n counted in rollouts, so the leaf of a simulation counts as B visits and c keeps the paper's
+meaning for raw-profit values. The final path follows most visits (avg) or highest W (max) while the
+tree goes on, and is completed by replaying the best rollout seen below where it stops. The best
+rollout of the whole run (the incumbent, the root's best) is returned too; callers keep the better.
+
+`search` is pure and unbatched; `batched_search` vmaps it over instances at one visible edge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import partial
+
+import chex
+import jax
+import jax.numpy as jnp
+
+from . import env
+from .padding import Problem
+from .rollout import batch_rollout_values, rollout
+from .tree import NO_NODE, Tree, add_child, backup, init_tree, node_state, path_actions
+
+VARIANTS = ("avg", "max")
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Static search settings (part of the compiled function's identity)."""
+
+    variant: str = "max"  # "avg" or "max"
+    c: float = 10.0  # UCT exploration coefficient, in units of raw profit
+    simulations: int = 256  # tree expansions per instance
+    batch_rollouts: int = 512  # random rollouts per expansion (B)
+
+    def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.simulations < 1 or self.batch_rollouts < 1:
+            raise ValueError("simulations and batch_rollouts must be >= 1")
+        if not self.c >= 0:
+            raise ValueError(f"c must be >= 0, got {self.c!r}")
+
+
+@chex.dataclass(frozen=True)
+class SearchOutput:
+    """L = max episode length. A batch adds a leading [K]."""
+
+    tree_actions: chex.Array  # [L] int32, final tree path + best completion, -1 padded
+    tree_value: chex.Array  # [] float32, value of that completion as the search saw it
+    incumbent_actions: chex.Array  # [L] int32, best rollout of the whole run, -1 padded
+    incumbent_value: chex.Array  # [] float32
+    nodes: chex.Array  # [] int32, nodes in the tree (root included)
+    max_depth: chex.Array  # [] int32, deepest node
+
+
+def _child_scores(tree: Tree, node: chex.Array, config: SearchConfig) -> tuple[chex.Array, chex.Array]:
+    """UCT scores of `node`'s expanded children ([A], -inf elsewhere) and its unvisited legal mask."""
+    children = tree.children[node]
+    expanded = children >= 0
+    n_child = jnp.maximum(jnp.where(expanded, tree.visits[children], 0), 1).astype(jnp.float32)
+    n_parent = jnp.maximum(tree.visits[node], 1).astype(jnp.float32)
+    if config.variant == "avg":
+        exploit = tree.value_sum[children] / n_child
+    else:
+        exploit = tree.value_max[children]
+    scores = exploit + config.c * jnp.sqrt(jnp.log(n_parent) / n_child)
+    legal = tree.legal[node]
+    return jnp.where(expanded & legal, scores, -jnp.inf), legal & ~expanded
+
+
+def select(tree: Tree, key: chex.PRNGKey, config: SearchConfig):
+    """Descend from the root. Returns (node, action, expand): expand `action` at `node`, or, if
+    `expand` is False, `node` is terminal and is evaluated again."""
+
+    def body(carry):
+        node, _, _, _ = carry
+        scores, unvisited = _child_scores(tree, node, config)
+        # Unvisited children score +inf; ties among them are broken uniformly at random.
+        noise = jax.random.uniform(jax.random.fold_in(key, tree.depth[node]), scores.shape)
+        action = jnp.where(
+            jnp.any(unvisited), jnp.argmax(jnp.where(unvisited, noise, -1.0)), jnp.argmax(scores)
+        ).astype(jnp.int32)
+        child = tree.children[node, action]
+        expand = child == NO_NODE
+        next_node = jnp.where(expand, node, child)
+        stop = expand | tree.state.done[next_node]
+        return next_node, action, expand, stop
+
+    root = jnp.int32(0)
+    start = (root, jnp.int32(0), jnp.bool_(False), tree.state.done[root])
+    node, action, expand, _ = jax.lax.while_loop(lambda c: ~c[3], body, start)
+    return node, action, expand
+
+
+def simulate(problem: Problem, key: chex.PRNGKey, config: SearchConfig, sim: chex.Array, tree: Tree) -> Tree:
+    """One select / expand / B rollouts / backup step, writing node `sim + 1`."""
+    select_key, rollout_key = jax.random.split(jax.random.fold_in(key, sim))
+    node, action, expand = select(tree, select_key, config)
+    new = sim + 1
+    # Write the child unconditionally (an unexpanded slot is never read) and link it only when
+    # expanding: a lax.cond here would, under vmap, copy the whole tree every simulation.
+    linked = tree.children[node, action]
+    tree = add_child(tree, problem, node, action, new)
+    tree = tree.replace(children=tree.children.at[node, action].set(jnp.where(expand, new, linked)))
+    leaf = jnp.where(expand, new, node)
+
+    lane_keys = jax.random.split(rollout_key, config.batch_rollouts)
+    values = batch_rollout_values(problem, node_state(tree, leaf), lane_keys)
+    best = jnp.argmax(values)
+    return backup(tree, leaf, config.batch_rollouts, jnp.sum(values), values[best], lane_keys[best])
+
+
+def final_node(tree: Tree, config: SearchConfig) -> chex.Array:
+    """Follow most visits (avg) or highest best-value W (max) while the tree goes on.
+
+    For max the tree "ends" where no child holds the node's own W: that best rollout left the tree
+    at this node, so descending further would trade it for a worse one.
+    """
+
+    def ranks(node):
+        children = tree.children[node]
+        expanded = children >= 0
+        stat = tree.visits[children].astype(jnp.float32) if config.variant == "avg" else tree.value_max[children]
+        return children, jnp.where(expanded, stat, -jnp.inf)
+
+    def goes_on(node):
+        children, rank = ranks(node)
+        if config.variant == "avg":
+            return jnp.any(children >= 0)
+        return jnp.max(rank) >= tree.value_max[node]
+
+    def body(node):
+        children, rank = ranks(node)
+        return children[jnp.argmax(rank)]
+
+    return jax.lax.while_loop(goes_on, body, jnp.int32(0))
+
+
+def complete(problem: Problem, tree: Tree, node: chex.Array) -> chex.Array:
+    """[L] actions: root -> node's best leaf through the tree, then that leaf's best rollout replayed."""
+    length = env.max_episode_length(problem)
+    leaf = tree.best_leaf[node]
+    prefix = path_actions(tree, leaf, length)
+    _, actions = rollout(problem, node_state(tree, leaf), tree.best_key[node], trace=prefix, offset=tree.depth[leaf])
+    return actions
+
+
+def search(problem: Problem, key: chex.PRNGKey, config: SearchConfig) -> SearchOutput:
+    """Run `config.simulations` simulations on one (unbatched) padded problem."""
+    tree = init_tree(problem, config.simulations + 1)
+    tree = jax.lax.fori_loop(0, config.simulations, partial(simulate, problem, key, config), tree)
+    end = final_node(tree, config)
+    return SearchOutput(
+        tree_actions=complete(problem, tree, end),
+        tree_value=tree.value_max[end],
+        incumbent_actions=complete(problem, tree, jnp.int32(0)),
+        incumbent_value=tree.value_max[0],
+        nodes=1 + jnp.sum(tree.children >= 0, dtype=jnp.int32),
+        max_depth=jnp.max(jnp.where(tree.visits > 0, tree.depth, 0)),
+    )
+
+
+def batched_search(problems: Problem, keys: chex.PRNGKey, config: SearchConfig) -> SearchOutput:
+    """`search` over a [K] batch of same-shape problems with [K, 2] keys."""
+    return jax.vmap(partial(search, config=config))(problems, keys)

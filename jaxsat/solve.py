@@ -1,0 +1,111 @@
+"""Solve many instances: bucket, stack, one compiled batched search per bucket, then check.
+
+This is the glue between the JAX search and the files a user gets: every schedule returned here has
+been realised in float64 and passed the NumPy checker, and carries the checker's value.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Sequence
+
+import jax
+import numpy as np
+
+from .check import CheckReport, check_schedule
+from .instance import Instance
+from .padding import group_by_bucket, pad_instance, stack_problems
+from .provenance import runtime_info
+from .schedule import Plan, decode_actions, realize, schedule_document
+from .search import SearchConfig, batched_search
+
+
+def instance_key(seed: int, name: str) -> jax.Array:
+    """PRNG key of one instance: depends on the seed and the instance's name only, never on
+    which other files are solved alongside it or in which order."""
+    return jax.random.fold_in(jax.random.PRNGKey(seed), zlib.crc32(name.encode()) & 0x7FFFFFFF)
+
+
+@dataclass
+class SolveResult:
+    instance: Instance
+    document: dict  # the checked `jaxsat.schedule.v1` document
+    report: CheckReport  # the checker's verdict on `document`
+    winner: str  # "tree" or "incumbent"
+    rollouts: int  # random rollouts spent on this instance
+    seconds: float  # this instance's share of its batch's search time
+    compile_seconds: float  # compile time of its bucket (0 when reused)
+    bucket: tuple[int, int, int]
+
+
+@dataclass
+class Solver:
+    """Compiles once per (bucket, batch size) and reuses the executable across calls."""
+
+    config: SearchConfig
+    seed: int = 0
+    _compiled: dict = field(default_factory=dict, repr=False)
+
+    def _executable(self, problems, keys):
+        signature = (problems.task.shape, problems.profit.shape)
+        if signature in self._compiled:
+            return self._compiled[signature], 0.0
+        t0 = time.perf_counter()
+        fn = jax.jit(partial(batched_search, config=self.config)).lower(problems, keys).compile()
+        self._compiled[signature] = fn
+        return fn, time.perf_counter() - t0
+
+    def solve(self, instances: Sequence[Instance]) -> list[SolveResult]:
+        """Solve every instance; results in input order."""
+        results: list[SolveResult | None] = [None] * len(instances)
+        for bucket, members in group_by_bucket(instances).items():
+            problems = stack_problems([pad_instance(instances[i], bucket) for i in members])
+            keys = jax.numpy.stack([instance_key(self.seed, instances[i].name) for i in members])
+            fn, compile_s = self._executable(problems, keys)
+            t0 = time.perf_counter()
+            out = jax.block_until_ready(fn(problems, keys))
+            seconds = (time.perf_counter() - t0) / len(members)
+            out = jax.tree.map(np.asarray, out)
+            for row, i in enumerate(members):
+                results[i] = self._finish(instances[i], jax.tree.map(lambda x: x[row], out), bucket, len(members), seconds, compile_s)
+        return results  # type: ignore[return-value]
+
+    def _finish(self, inst: Instance, out, bucket, batch: int, seconds: float, compile_s: float) -> SolveResult:
+        end_action = bucket[1]
+        candidates = {}
+        for name, actions in (("tree", out.tree_actions), ("incumbent", out.incumbent_actions)):
+            plan = realize(inst, decode_actions(inst, actions, end_action))
+            report = check_schedule(inst, schedule_document(inst, plan, None, {}))
+            candidates[name] = (plan, report)
+        # Keep the better by the checker's value; the tree's path on ties.
+        winner = max(candidates, key=lambda n: (candidates[n][1].value, n == "tree"))
+        plan, _ = candidates[winner]
+        value = candidates[winner][1].value
+        cfg = self.config
+        solver = {
+            "name": "jaxsat-mcts",
+            "variant": cfg.variant,
+            "c": cfg.c,
+            "simulations": cfg.simulations,
+            "batch_rollouts": cfg.batch_rollouts,
+            "rollouts": cfg.simulations * cfg.batch_rollouts,
+            "seed": self.seed,
+            "winner": winner,
+            "tree_value": candidates["tree"][1].value,
+            "incumbent_value": candidates["incumbent"][1].value,
+            "search_value_float32": float(out.incumbent_value),
+            "repaired": plan.repaired,
+            "tree_nodes": int(out.nodes),
+            "tree_max_depth": int(out.max_depth),
+            "bucket": {"orbits": bucket[0], "windows": bucket[1], "tasks": bucket[2], "batch": batch},
+            "times": {"search_seconds": seconds, "compile_seconds": compile_s},
+            **runtime_info(),
+        }
+        document = schedule_document(inst, plan, value, solver)
+        report = check_schedule(inst, document)
+        if not report.feasible:  # a bug in the search or realisation: never write such a schedule
+            raise RuntimeError(f"{inst.name}: search produced an infeasible schedule: {report.violations}")
+        return SolveResult(inst, document, report, winner, solver["rollouts"], seconds, compile_s, bucket)

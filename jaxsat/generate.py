@@ -71,7 +71,8 @@ def generate_instance(set_name: str, index: int, seed: int) -> Instance:
         order = np.argsort(start, kind="stable")  # windows listed in time order
         tasks, d, span, start = tasks[order], d[order], span[order], start[order]
         end = np.round(start + span, 1)
-        if fam.slack == (0.0, 0.0):  # fixed windows: the observation fills the window exactly
+        fixed = fam.slack == (0.0, 0.0)
+        if fixed:  # the observation fills the window exactly
             d = end - start
         p = np.round(np.clip(base_p[tasks] + rng.normal(0.0, 0.15, size=tasks.size), 0.05, 0.99), 3)
         angle = np.stack(
@@ -98,7 +99,7 @@ def generate_instance(set_name: str, index: int, seed: int) -> Instance:
                 start=start,
                 end=end,
                 duration=d,
-                latest_start=np.maximum(start, end - d),
+                latest_start=start if fixed else np.maximum(start, end - d),
                 p=p,
                 setup_time=setup,
                 slew_energy=slew,

@@ -76,7 +76,12 @@ def _child_scores(tree: Tree, node: chex.Array, config: SearchConfig) -> tuple[c
         exploit = tree.value_max[children]
     scores = exploit + config.c * jnp.sqrt(jnp.log(n_parent) / n_child)
     legal = tree.legal[node]
-    return jnp.where(expanded & legal, scores, -jnp.inf), legal & ~expanded
+    open_ = expanded & legal
+    if config.variant == "max":
+        # A solved subtree's W is exact: visiting it again cannot change the result (avg keeps
+        # revisiting, since its final choice is by visit counts).
+        open_ &= ~tree.solved[children]
+    return jnp.where(open_, scores, -jnp.inf), legal & ~expanded
 
 
 def select(tree: Tree, key: chex.PRNGKey, config: SearchConfig):
@@ -98,7 +103,10 @@ def select(tree: Tree, key: chex.PRNGKey, config: SearchConfig):
         return next_node, action, expand, stop
 
     root = jnp.int32(0)
-    start = (root, jnp.int32(0), jnp.bool_(False), tree.state.done[root])
+    # A solved root (max variant) means the tree holds every schedule: nothing left to expand, and
+    # the simulation only adds rollouts from the root.
+    finished = tree.state.done[root] | (tree.solved[root] if config.variant == "max" else False)
+    start = (root, jnp.int32(0), jnp.bool_(False), finished)
     node, action, expand, _ = jax.lax.while_loop(lambda c: ~c[3], body, start)
     return node, action, expand
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import partial
 from typing import Sequence
 
@@ -41,22 +41,27 @@ class SolveResult:
     bucket: tuple[int, int, int]
 
 
+# Compiled searches, one per (config, batch and bucket shape), shared by every Solver in the process.
+_EXECUTABLES: dict = {}
+
+
+def compiled_search(config: SearchConfig, problems, keys):
+    """(executable, compile seconds; 0 when reused) of `batched_search` for these shapes."""
+    signature = (config, problems.task.shape, problems.profit.shape)
+    if signature in _EXECUTABLES:
+        return _EXECUTABLES[signature], 0.0
+    t0 = time.perf_counter()
+    fn = jax.jit(partial(batched_search, config=config)).lower(problems, keys).compile()
+    _EXECUTABLES[signature] = fn
+    return fn, time.perf_counter() - t0
+
+
 @dataclass
 class Solver:
-    """Compiles once per (bucket, batch size) and reuses the executable across calls."""
+    """Solves lists of instances with one search configuration and seed."""
 
     config: SearchConfig
     seed: int = 0
-    _compiled: dict = field(default_factory=dict, repr=False)
-
-    def _executable(self, problems, keys):
-        signature = (problems.task.shape, problems.profit.shape)
-        if signature in self._compiled:
-            return self._compiled[signature], 0.0
-        t0 = time.perf_counter()
-        fn = jax.jit(partial(batched_search, config=self.config)).lower(problems, keys).compile()
-        self._compiled[signature] = fn
-        return fn, time.perf_counter() - t0
 
     def solve(self, instances: Sequence[Instance]) -> list[SolveResult]:
         """Solve every instance; results in input order."""
@@ -64,7 +69,7 @@ class Solver:
         for bucket, members in group_by_bucket(instances).items():
             problems = stack_problems([pad_instance(instances[i], bucket) for i in members])
             keys = jax.numpy.stack([instance_key(self.seed, instances[i].name) for i in members])
-            fn, compile_s = self._executable(problems, keys)
+            fn, compile_s = compiled_search(self.config, problems, keys)
             t0 = time.perf_counter()
             out = jax.block_until_ready(fn(problems, keys))
             seconds = (time.perf_counter() - t0) / len(members)

@@ -31,6 +31,7 @@ class Tree:
     depth: chex.Array  # [T] int32, number of actions from the root
     children: chex.Array  # [T, A] int32, child node per action, NO_NODE if not expanded
     legal: chex.Array  # [T, A] bool, legal actions at the node
+    solved: chex.Array  # [T] bool, terminal, or every legal child expanded and solved
     best_leaf: chex.Array  # [T] int32, node where the best rollout below this node started
     best_key: chex.Array  # [T, 2] uint32, that rollout's PRNG key
     state: env.State  # every field with a leading [T]: the env state at each node
@@ -50,6 +51,7 @@ def init_tree(problem: Problem, capacity: int) -> Tree:
         depth=jnp.zeros(capacity, jnp.int32),
         children=jnp.full((capacity, a), NO_NODE, jnp.int32),
         legal=jnp.zeros((capacity, a), bool).at[0].set(env.legal_actions(problem, root)),
+        solved=jnp.zeros(capacity, bool).at[0].set(root.done),
         best_leaf=jnp.zeros(capacity, jnp.int32),
         best_key=jnp.zeros((capacity, 2), jnp.uint32),
         state=states,
@@ -69,12 +71,14 @@ def add_child(tree: Tree, problem: Problem, parent: chex.Array, action: chex.Arr
         depth=tree.depth.at[node].set(tree.depth[parent] + 1),
         children=tree.children.at[parent, action].set(node),
         legal=tree.legal.at[node].set(env.legal_actions(problem, state)),
+        solved=tree.solved.at[node].set(state.done),
         state=jax.tree.map(lambda xs, x: xs.at[node].set(x), tree.state, state),
     )
 
 
 def backup(tree: Tree, leaf: chex.Array, count: int, total: chex.Array, best: chex.Array, best_key: chex.Array) -> Tree:
-    """Add `count` visits and `total` value to `leaf` and its ancestors; raise their max to `best`.
+    """Add `count` visits and `total` value to `leaf` and its ancestors; raise their max to `best`;
+    mark ancestors solved once every legal child is.
 
     O(depth) in-place updates along the parent chain (stock mctx rewrites the whole tree per step).
     """
@@ -82,7 +86,10 @@ def backup(tree: Tree, leaf: chex.Array, count: int, total: chex.Array, best: ch
     def body(carry):
         node, t = carry
         better = best > t.value_max[node]
+        children = t.children[node]
+        all_solved = jnp.all(~t.legal[node] | ((children >= 0) & t.solved[children]))
         t = t.replace(
+            solved=t.solved.at[node].set(t.solved[node] | all_solved),
             visits=t.visits.at[node].add(count),
             value_sum=t.value_sum.at[node].add(total),
             value_max=t.value_max.at[node].max(best),

@@ -1,0 +1,34 @@
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))  # tests/reference.py
+
+from reference import random_tiny_instance  # noqa: E402
+
+from jaxsat.instance import instance_to_json, load_instance  # noqa: E402
+from jaxsat.search import SearchConfig  # noqa: E402
+
+FIXTURES = Path(__file__).parent / "fixtures"
+
+# One small budget shared by most tests, so compiled searches are reused across tests.
+SMALL = SearchConfig(variant="max", c=10.0, simulations=256, batch_rollouts=64)
+
+
+@pytest.fixture(scope="session")
+def hand_instance():
+    return load_instance(FIXTURES / "hand-2x3.instance.json")
+
+
+@pytest.fixture(scope="session")
+def tiny_instances():
+    rng = np.random.default_rng(20261214)
+    return [random_tiny_instance(rng, f"tiny-{i:02d}") for i in range(24)]
+
+
+def write_instance(path: Path, inst) -> Path:
+    path.write_text(json.dumps(instance_to_json(inst)))
+    return path

@@ -1,0 +1,87 @@
+"""Plain-Python references for the tests: brute-force optimum and random tiny instances.
+
+Deliberately naive (enumerate every window subset and every order) so that it is obviously right.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from jaxsat.instance import Instance, Orbit
+
+
+def orbit_sequence_feasible(orbit: Orbit, order: tuple[int, ...]) -> bool:
+    """Earliest-start replay of `order`; starting earlier never hurts a fixed order."""
+    t_ready, mem, energy, last = -np.inf, 0.0, 0.0, None
+    for j in order:
+        setup = 0.0 if last is None else orbit.setup_time[last, j]
+        slew = 0.0 if last is None else orbit.slew_energy[last, j]
+        start = max(orbit.start[j], t_ready + setup)
+        if start > orbit.latest_start[j] + 1e-9:
+            return False
+        mem += orbit.memory_rate * orbit.duration[j]
+        energy += orbit.energy_rate * orbit.duration[j] + slew
+        t_ready, last = start + orbit.duration[j], j
+    return mem <= orbit.memory_capacity + 1e-9 and energy <= orbit.energy_capacity + 1e-9
+
+
+def feasible_subsets(orbit: Orbit) -> list[tuple[int, ...]]:
+    """Every window subset of the orbit that some order makes feasible (the empty one included)."""
+    out = []
+    for r in range(orbit.num_windows + 1):
+        for subset in itertools.combinations(range(orbit.num_windows), r):
+            if any(orbit_sequence_feasible(orbit, order) for order in itertools.permutations(subset)):
+                out.append(subset)
+    return out
+
+
+def brute_force_optimum(inst: Instance) -> float:
+    """max over all combinations of per-orbit feasible subsets of the expected value."""
+    per_orbit = [feasible_subsets(o) for o in inst.orbits]
+    best = 0.0
+    for combo in itertools.product(*per_orbit):
+        fail = np.ones(inst.num_tasks)
+        for orbit, subset in zip(inst.orbits, combo):
+            for j in subset:
+                fail[orbit.task[j]] *= 1.0 - orbit.p[j]
+        best = max(best, float(np.sum(inst.profit * (1.0 - fail))))
+    return best
+
+
+def random_tiny_instance(rng: np.random.Generator, name: str, max_orbits: int = 3, max_tasks: int = 5) -> Instance:
+    """Up to 3 orbits x 5 tasks, mixed fixed and agile windows, tight budgets, arbitrary setups."""
+    n = int(rng.integers(2, max_tasks + 1))
+    m = int(rng.integers(1, max_orbits + 1))
+    orbits = []
+    for _ in range(m):
+        tasks = np.flatnonzero(rng.random(n) < 0.8)
+        rng.shuffle(tasks)
+        w = tasks.size
+        start = np.round(rng.uniform(0, 60, w), 1)
+        duration = np.round(rng.uniform(3, 12, w), 1)
+        slack = np.where(rng.random(w) < 0.5, 0.0, np.round(rng.uniform(0, 15, w), 1))
+        end = start + duration + slack
+        setup = np.round(rng.uniform(0, 8, (w, w)), 1)
+        slew = np.round(rng.uniform(0, 4, (w, w)), 1)
+        np.fill_diagonal(setup, 0)
+        np.fill_diagonal(slew, 0)
+        orbits.append(
+            Orbit(
+                memory_capacity=float(np.round(rng.uniform(0.4, 0.8) * duration.sum(), 1)),
+                memory_rate=1.0,
+                energy_capacity=float(np.round(rng.uniform(0.5, 1.0) * (duration.sum() + 2 * w), 1)),
+                energy_rate=1.0,
+                task=tasks.astype(np.int64),
+                start=start,
+                end=end,
+                duration=duration,
+                latest_start=np.maximum(start, end - duration),
+                p=np.round(rng.uniform(0.2, 0.95, w), 2),
+                setup_time=setup,
+                slew_energy=slew,
+            )
+        )
+    profit = rng.integers(1, 10, n).astype(float)
+    return Instance(name=name, profit=profit, orbits=tuple(orbits))

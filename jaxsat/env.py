@@ -71,13 +71,12 @@ def _orbit_rows(problem: Problem, state: State):
 def legal_actions(problem: Problem, state: State) -> chex.Array:
     """[W + 1] bool: windows that fit in time, memory and energy, then "end orbit"."""
     k, begin, slew = _orbit_rows(problem, state)
-    d = problem.duration[k]
+    # rollout.batch_rollout_values repeats these expressions in this order: keep them in step.
     fits = (
-        problem.valid[k]
-        & ~state.used
+        ~state.used
         & (begin <= problem.latest[k])
-        & (state.memory + problem.memory_rate[k] * d <= problem.memory_capacity[k])
-        & (state.energy + problem.energy_rate[k] * d + slew <= problem.energy_capacity[k])
+        & (state.memory + problem.memory_need[k] <= problem.memory_capacity[k])
+        & (state.energy + problem.energy_need[k] + slew <= problem.energy_capacity[k])
     )
     return jnp.append(fits, True) & ~state.done
 
@@ -93,8 +92,8 @@ def step(problem: Problem, state: State, action: chex.Array) -> State:
     observed = state.replace(
         last=j.astype(jnp.int32),
         time=begin[j] + d,
-        memory=state.memory + problem.memory_rate[k] * d,
-        energy=state.energy + problem.energy_rate[k] * d + slew[j],
+        memory=state.memory + problem.memory_need[k, j],
+        energy=state.energy + problem.energy_need[k, j] + slew[j],
         used=state.used | onehot,
         # Multiply by a one-hot blend rather than scatter: cheaper under vmap on CPU.
         fail=state.fail * jnp.where(task_hit, 1.0 - problem.p[k, j], 1.0),

@@ -2,7 +2,7 @@
 
 Instances of different sizes are padded up to a shape *bucket* so that one compiled search serves
 many files, and a batch of K problems of one bucket is stacked along a leading axis for `vmap`.
-Padding never changes the search: padded windows are never legal, padded tasks have zero profit,
+Padding never changes the search: padded windows are never legal (latest start -inf), padded tasks have zero profit,
 and the episode ends after the instance's own last orbit (`num_orbits`), so padded orbits are
 never entered. Times are shifted to start at each orbit's first window so float32 keeps ~1 ms
 resolution even when the file counts seconds from midnight.
@@ -19,6 +19,7 @@ import numpy as np
 from .instance import Instance
 
 BUCKET_STEP = 8  # round every padded dimension up to a multiple of this
+MAX_ACTIONS = 4096  # the rollout packs the action index into 12 bits (see rollout.py)
 
 
 @chex.dataclass(frozen=True)
@@ -28,17 +29,16 @@ class Problem:
     profit: chex.Array  # [N] float32, 0 for padded tasks
     num_orbits: chex.Array  # [] int32, real number of orbits; the episode ends after orbit num_orbits-1
     task: chex.Array  # [M, W] int32, task of each window (0 for padding; masked by `valid`)
-    valid: chex.Array  # [M, W] bool, real window
     start: chex.Array  # [M, W] float32, earliest start, relative to the orbit's first window
-    latest: chex.Array  # [M, W] float32, latest start (= start for fixed windows), same origin
+    latest: chex.Array  # [M, W] float32, latest start (= start for fixed windows); -inf for padding
     duration: chex.Array  # [M, W] float32, observation seconds
     p: chex.Array  # [M, W] float32, success probability
+    memory_need: chex.Array  # [M, W] float32, memory_rate * duration (rounded once, from float64)
+    energy_need: chex.Array  # [M, W] float32, energy_rate * duration, slew excluded
     setup: chex.Array  # [M, W, W] float32, setup_time[a][b]
     slew: chex.Array  # [M, W, W] float32, slew_energy[a][b]
     memory_capacity: chex.Array  # [M] float32
-    memory_rate: chex.Array  # [M] float32
     energy_capacity: chex.Array  # [M] float32
-    energy_rate: chex.Array  # [M] float32
 
 
 def _round_up(x: int) -> int:
@@ -58,40 +58,42 @@ def pad_instance(inst: Instance, shape: tuple[int, int, int] | None = None) -> P
     f32 = np.float32
     profit = np.zeros(n_pad, f32)
     profit[: inst.num_tasks] = inst.profit
+    if w_pad + 1 > MAX_ACTIONS:
+        raise ValueError(f"{inst.name}: {inst.max_windows} windows in one orbit; at most {MAX_ACTIONS - 1} supported")
     task = np.zeros((m_pad, w_pad), np.int32)
-    valid = np.zeros((m_pad, w_pad), bool)
     start = np.zeros((m_pad, w_pad), f32)
-    latest = np.full((m_pad, w_pad), -1.0, f32)
+    latest = np.full((m_pad, w_pad), -np.inf, f32)  # a padded window is never legal
     duration, p = np.zeros((m_pad, w_pad), f32), np.zeros((m_pad, w_pad), f32)
+    memory_need, energy_need = np.zeros((m_pad, w_pad), f32), np.zeros((m_pad, w_pad), f32)
     setup, slew = np.zeros((m_pad, w_pad, w_pad), f32), np.zeros((m_pad, w_pad, w_pad), f32)
-    budgets = np.zeros((4, m_pad), f32)
+    capacity = np.zeros((2, m_pad), f32)
     for k, o in enumerate(inst.orbits):
         w = o.num_windows
         origin = o.start.min() if w else 0.0
         task[k, :w] = o.task
-        valid[k, :w] = True
         start[k, :w] = o.start - origin
         latest[k, :w] = o.latest_start - origin
         duration[k, :w] = o.duration
         p[k, :w] = o.p
+        memory_need[k, :w] = o.memory_rate * o.duration
+        energy_need[k, :w] = o.energy_rate * o.duration
         setup[k, :w, :w] = o.setup_time
         slew[k, :w, :w] = o.slew_energy
-        budgets[:, k] = (o.memory_capacity, o.memory_rate, o.energy_capacity, o.energy_rate)
+        capacity[:, k] = (o.memory_capacity, o.energy_capacity)
     return Problem(
         profit=profit,
         num_orbits=np.int32(inst.num_orbits),
         task=task,
-        valid=valid,
         start=start,
         latest=latest,
         duration=duration,
         p=p,
+        memory_need=memory_need,
+        energy_need=energy_need,
         setup=setup,
         slew=slew,
-        memory_capacity=budgets[0],
-        memory_rate=budgets[1],
-        energy_capacity=budgets[2],
-        energy_rate=budgets[3],
+        memory_capacity=capacity[0],
+        energy_capacity=capacity[1],
     )
 
 

@@ -1,9 +1,17 @@
 """Random rollouts: from a state, pick uniformly among legal actions until the episode ends.
 
-One uniform draw per step picks the k-th legal action through a cumulative sum over the legal mask
-(cheaper than a Gumbel per action). The draw for step t of a rollout is `uniform(fold_in(key, t))`,
-so a rollout is a pure function of (problem, state, key): the search keeps only the key of its best
-rollout and replays it with `trace=True` at the end to recover the actions.
+The random stream. A rollout has a 32-bit seed (drawn once from its PRNG key). At step t every
+action j gets a hash h = fmix32(fmix32(seed ^ t·φ) ^ j·ψ); the rollout takes the legal action with
+the largest h. The hashes are i.i.d.-uniform to a very good approximation, so the arg-max is uniform
+over the legal actions (the tests check it with a chi-square test). Packing the action index into
+the hash's low 12 bits makes that arg-max a single unsigned max-reduction, which vectorises, where
+an arg-max or a cumulative sum over the legal mask does not on CPU.
+
+Two implementations share that stream and must agree action for action (tested):
+- `rollout`: the plain reference, one lane, `env.legal_actions` + `env.step` in a while loop; with
+  `trace` it records the actions, which is how the search replays its best rollout.
+- `batch_rollout_values`: the fast kernel for B lanes at once, the same arithmetic fused into one
+  loop body with gathers of single entries instead of one-hot reductions.
 """
 
 from __future__ import annotations
@@ -13,41 +21,123 @@ import jax
 import jax.numpy as jnp
 
 from . import env
-from .padding import Problem
+from .padding import MAX_ACTIONS, Problem
+
+_STEP_MIX = jnp.uint32(0x9E3779B9)
+_ACTION_MIX = jnp.uint32(0x27D4EB2F)
+_INDEX_BITS = MAX_ACTIONS - 1  # 0xFFF: low bits that carry the action index
 
 
-def choose_uniform(legal: chex.Array, u: chex.Array) -> chex.Array:
-    """Index of the floor(u * count)-th True entry of `legal` ([A] bool, at least one True)."""
-    count = jnp.sum(legal, dtype=jnp.int32)
-    k = jnp.minimum((u * count).astype(jnp.int32), count - 1)
-    cumulative = jnp.cumsum(legal, dtype=jnp.int32)
-    return jnp.argmax(cumulative > k).astype(jnp.int32)
+def _fmix32(x: chex.Array) -> chex.Array:
+    """MurmurHash3's 32-bit finaliser: a cheap bijective mixer."""
+    x = x ^ (x >> 16)
+    x = x * jnp.uint32(0x85EBCA6B)
+    x = x ^ (x >> 13)
+    x = x * jnp.uint32(0xC2B2AE35)
+    return x ^ (x >> 16)
+
+
+def rollout_seed(key: chex.PRNGKey) -> chex.Array:
+    """[] uint32 seed of the rollout whose PRNG key is `key`."""
+    return jax.random.bits(key, dtype=jnp.uint32)
+
+
+def action_scores(seed: chex.Array, t: chex.Array, num_actions: int) -> chex.Array:
+    """[..., A] uint32 random scores of each action at step t, action index in the low bits."""
+    step = _fmix32(seed ^ (jnp.asarray(t).astype(jnp.uint32) * _STEP_MIX))
+    actions = jnp.arange(num_actions, dtype=jnp.uint32)
+    h = _fmix32(step[..., None] ^ (actions * _ACTION_MIX))
+    return (h & ~jnp.uint32(_INDEX_BITS)) | actions
+
+
+def choose(legal: chex.Array, scores: chex.Array) -> chex.Array:
+    """The legal action with the highest score ([..., A] -> [...] int32; needs one legal action)."""
+    best = jnp.max(jnp.where(legal, scores, jnp.uint32(0)), axis=-1)
+    return (best & jnp.uint32(_INDEX_BITS)).astype(jnp.int32)
 
 
 def rollout(problem: Problem, state: env.State, key: chex.PRNGKey, trace: chex.Array | None = None, offset=0):
-    """Play uniformly random legal actions to the end.
+    """Reference rollout of one lane.
 
     Returns (final value [] float32, trace). If `trace` ([L] int32) is given, the actions are
     written into it from index `offset` on; otherwise the returned trace is None.
     """
+    seed = rollout_seed(key)
+    a_count = env.num_actions(problem)
     record = trace is not None
     buf = trace if record else jnp.zeros(0, jnp.int32)
 
-    def cond(carry):
-        _, s, _ = carry
-        return ~s.done
-
     def body(carry):
         t, s, buf = carry
-        a = choose_uniform(env.legal_actions(problem, s), jax.random.uniform(jax.random.fold_in(key, t)))
+        a = choose(env.legal_actions(problem, s), action_scores(seed, t, a_count))
         if record:
             buf = buf.at[offset + t].set(a, mode="drop")
         return t + 1, env.step(problem, s, a), buf
 
-    _, final, buf = jax.lax.while_loop(cond, body, (jnp.int32(0), state, buf))
+    _, final, buf = jax.lax.while_loop(lambda c: ~c[1].done, body, (jnp.int32(0), state, buf))
     return env.value(problem, final), (buf if record else None)
 
 
-def batch_rollout_values(problem: Problem, state: env.State, keys: chex.PRNGKey) -> chex.Array:
-    """[B] values of B independent rollouts from one state (`keys` is [B, 2])."""
+def reference_rollout_values(problem: Problem, state: env.State, keys: chex.PRNGKey) -> chex.Array:
+    """[B] values of B rollouts from one state: `rollout` vmapped over `keys` ([B, 2])."""
     return jax.vmap(lambda k: rollout(problem, state, k)[0])(keys)
+
+
+def batch_rollout_values(problem: Problem, state: env.State, keys: chex.PRNGKey) -> chex.Array:
+    """[B] values of B rollouts from one state; equal to `reference_rollout_values`, faster.
+
+    The carry holds per lane only what changes (orbit, last window, time, budgets used, used
+    windows [B, W], failure products [B, N]); window data is gathered per lane from flat tables.
+    """
+    b = keys.shape[0]
+    m, w = problem.task.shape
+    lanes = jnp.arange(b)
+    seeds = jax.vmap(rollout_seed)(keys)
+    setup_rows = problem.setup.reshape(m * w, w)
+    slew_rows = problem.slew.reshape(m * w, w)
+    flat = jax.tree.map(lambda x: x.reshape(m * w), (problem.duration, problem.p, problem.task, problem.memory_need, problem.energy_need))
+
+    def lanes_of(x):
+        return jnp.broadcast_to(x, (b,) + x.shape)
+
+    start = (jnp.int32(0), jax.tree.map(lanes_of, state))
+
+    def body(carry):
+        t, s = carry
+        k = jnp.minimum(s.orbit, m - 1)
+        has_last = (s.last >= 0)[:, None]
+        row = k * w + jnp.maximum(s.last, 0)
+        slew = jnp.where(has_last, slew_rows[row], 0.0)
+        ready = jnp.where(has_last, s.time[:, None] + setup_rows[row], -jnp.inf)
+        begin = jnp.maximum(problem.start[k], ready)
+        fits = (
+            ~s.used
+            & (begin <= problem.latest[k])
+            & (s.memory[:, None] + problem.memory_need[k] <= problem.memory_capacity[k][:, None])
+            & (s.energy[:, None] + problem.energy_need[k] + slew <= problem.energy_capacity[k][:, None])
+        )
+        legal = jnp.concatenate([fits, jnp.ones((b, 1), bool)], axis=1)
+        a = choose(legal, action_scores(seeds, t, w + 1))
+
+        live = ~s.done
+        ends = live & (a == w)
+        observes = live & (a < w)
+        j = jnp.minimum(a, w - 1)
+        duration, p, task, memory_need, energy_need = (x[k * w + j] for x in flat)
+        chosen_begin = begin[lanes, j]
+        next_orbit = s.orbit + ends.astype(jnp.int32)
+        used = s.used.at[lanes, j].set(s.used[lanes, j] | observes)
+        s = env.State(
+            orbit=next_orbit,
+            last=jnp.where(ends, -1, jnp.where(observes, j, s.last)),
+            time=jnp.where(ends, 0.0, jnp.where(observes, chosen_begin + duration, s.time)),
+            memory=jnp.where(ends, 0.0, jnp.where(observes, s.memory + memory_need, s.memory)),
+            energy=jnp.where(ends, 0.0, jnp.where(observes, s.energy + energy_need + slew[lanes, j], s.energy)),
+            used=jnp.where(ends[:, None], False, used),
+            fail=s.fail.at[lanes, task].multiply(jnp.where(observes, 1.0 - p, 1.0)),
+            done=s.done | (next_orbit >= problem.num_orbits),
+        )
+        return t + 1, s
+
+    _, final = jax.lax.while_loop(lambda c: ~jnp.all(c[1].done), body, start)
+    return jax.vmap(env.value, in_axes=(None, 0))(problem, final)

@@ -28,10 +28,11 @@ import jax.numpy as jnp
 
 from . import env
 from .padding import Problem
-from .rollout import batch_rollout_values, rollout
+from .rollout import batch_rollout_values, reference_rollout_values, rollout
 from .tree import NO_NODE, Tree, add_child, backup, init_tree, node_state, path_actions
 
 VARIANTS = ("avg", "max")
+ROLLOUT_KERNELS = {"fast": batch_rollout_values, "reference": reference_rollout_values}
 
 
 @dataclass(frozen=True)
@@ -42,10 +43,13 @@ class SearchConfig:
     c: float = 10.0  # UCT exploration coefficient, in units of raw profit
     simulations: int = 256  # tree expansions per instance
     batch_rollouts: int = 512  # random rollouts per expansion (B)
+    kernel: str = "fast"  # rollout implementation: "fast" or the plain "reference" (same results)
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.kernel not in ROLLOUT_KERNELS:
+            raise ValueError(f"kernel must be one of {tuple(ROLLOUT_KERNELS)}, got {self.kernel!r}")
         if self.simulations < 1 or self.batch_rollouts < 1:
             raise ValueError("simulations and batch_rollouts must be >= 1")
         if not self.c >= 0:
@@ -124,7 +128,7 @@ def simulate(problem: Problem, key: chex.PRNGKey, config: SearchConfig, sim: che
     leaf = jnp.where(expand, new, node)
 
     lane_keys = jax.random.split(rollout_key, config.batch_rollouts)
-    values = batch_rollout_values(problem, node_state(tree, leaf), lane_keys)
+    values = ROLLOUT_KERNELS[config.kernel](problem, node_state(tree, leaf), lane_keys)
     best = jnp.argmax(values)
     return backup(tree, leaf, config.batch_rollouts, jnp.sum(values), values[best], lane_keys[best])
 

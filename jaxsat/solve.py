@@ -96,6 +96,7 @@ class Solver:
             "c": cfg.c,
             "simulations": cfg.simulations,
             "batch_rollouts": cfg.batch_rollouts,
+            "kernel": cfg.kernel,
             "rollouts": cfg.simulations * cfg.batch_rollouts,
             "seed": self.seed,
             "winner": winner,

@@ -10,7 +10,7 @@ from reference import orbit_sequence_feasible
 from jaxsat import env
 from jaxsat.check import check_schedule
 from jaxsat.padding import pad_instance
-from jaxsat.rollout import choose_uniform, rollout
+from jaxsat.rollout import rollout
 from jaxsat.schedule import decode_actions, realize, schedule_document
 
 BUCKET = (8, 8, 8)  # every tiny instance fits; one compile for the whole module
@@ -64,11 +64,3 @@ def test_rollouts_are_checked_schedules(tiny_instances):
             report = check_schedule(inst, schedule_document(inst, plan, None, {}))
             assert report.feasible, report.violations
             assert report.value == pytest.approx(float(value), rel=1e-5, abs=1e-5)
-
-
-def test_choose_uniform_only_picks_legal():
-    legal = jnp.array([False, True, False, True, True, False])
-    picks = jax.vmap(lambda u: choose_uniform(legal, u))(jnp.linspace(0.0, 0.999999, 300))
-    counts = np.bincount(np.asarray(picks), minlength=6)
-    assert counts[[0, 2, 5]].sum() == 0
-    assert np.all(counts[[1, 3, 4]] == 100)  # an even grid of u splits evenly over the 3 legal actions

@@ -1,0 +1,81 @@
+"""The rollout kernels: uniform over legal actions, and the fast kernel equal to the reference."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import FIXTURES, SMALL
+
+from jaxsat import env
+from jaxsat.generate import generate_instance
+from jaxsat.instance import load_instance
+from jaxsat.padding import pad_instance
+from jaxsat.rollout import action_scores, batch_rollout_values, choose, reference_rollout_values, rollout, rollout_seed
+from jaxsat.solve import Solver
+
+# Chi-square critical values at p = 0.001 by degrees of freedom (standard tables).
+CHI2_CRITICAL = {1: 10.83, 2: 13.82, 3: 16.27, 4: 18.47, 5: 20.52, 6: 22.46, 7: 24.32, 8: 26.12}
+
+
+def chi_square(counts: np.ndarray) -> float:
+    expected = counts.sum() / counts.size
+    return float(((counts - expected) ** 2 / expected).sum())
+
+
+def test_choose_is_uniform_over_legal_actions():
+    legal = jnp.array([False, True, False, True, True, False, True, True, False])
+    seeds = jax.vmap(rollout_seed)(jax.random.split(jax.random.PRNGKey(1), 30000))
+    for t in (0, 7):
+        picks = np.asarray(choose(legal, action_scores(seeds, t, legal.size)))
+        counts = np.bincount(picks, minlength=legal.size)
+        assert counts[~np.asarray(legal)].sum() == 0
+        assert chi_square(counts[np.asarray(legal)]) < CHI2_CRITICAL[4]
+    # The test has teeth: a chooser biased towards the first legal action 10% of the time fails it.
+    biased = np.where(np.arange(picks.size) % 10 == 0, 1, picks)
+    assert chi_square(np.bincount(biased, minlength=legal.size)[np.asarray(legal)]) > CHI2_CRITICAL[4]
+
+
+def test_rollout_first_action_is_uniform(hand_instance):
+    problem = jax.tree.map(jnp.asarray, pad_instance(hand_instance))
+    root = env.init(problem)
+    legal = np.asarray(env.legal_actions(problem, root))
+    length = env.max_episode_length(problem)
+
+    def first_action(key):
+        return rollout(problem, root, key, trace=jnp.full(length, -1, jnp.int32))[1][0]
+
+    firsts = np.asarray(jax.jit(jax.vmap(first_action))(jax.random.split(jax.random.PRNGKey(2), 12000)))
+    counts = np.bincount(firsts, minlength=legal.size)
+    assert counts[~legal].sum() == 0 and legal.sum() == 4  # windows 0, 1, 2 and "end orbit"
+    assert chi_square(counts[legal]) < CHI2_CRITICAL[3]
+
+
+@pytest.fixture(scope="module")
+def problems(tiny_instances):
+    insts = tiny_instances[:8] + [generate_instance("9-30", 0, 0), generate_instance("15-300", 0, 0)]
+    return [jax.tree.map(jnp.asarray, pad_instance(i)) for i in insts]
+
+
+def test_fast_kernel_equals_reference(problems):
+    fast = jax.jit(batch_rollout_values)
+    reference = jax.jit(reference_rollout_values)
+    for n, problem in enumerate(problems):
+        keys = jax.random.split(jax.random.PRNGKey(n), 64)
+        state = env.init(problem)
+        np.testing.assert_array_equal(np.asarray(fast(problem, state, keys)), np.asarray(reference(problem, state, keys)))
+        # And from a state inside an orbit, with a window used and budgets spent.
+        a = int(np.flatnonzero(np.asarray(env.legal_actions(problem, state)))[0])
+        mid = env.step(problem, state, jnp.int32(a))
+        np.testing.assert_array_equal(np.asarray(fast(problem, mid, keys)), np.asarray(reference(problem, mid, keys)))
+
+
+def test_search_same_schedule_with_either_kernel(tiny_instances):
+    instances = tiny_instances[:6] + [load_instance(FIXTURES / "hand-2x3.instance.json"), generate_instance("9-10", 1, 0)]
+    config = dataclasses.replace(SMALL, simulations=64)
+    fast = Solver(config, seed=1).solve(instances)
+    reference = Solver(dataclasses.replace(config, kernel="reference"), seed=1).solve(instances)
+    for a, b in zip(fast, reference):
+        assert a.document["orbits"] == b.document["orbits"]
+        assert a.document["expected_value"] == b.document["expected_value"]

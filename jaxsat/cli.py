@@ -30,17 +30,50 @@ def build_parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="schedule instance files with batched MCTS")
     solve.add_argument("files", nargs="+", type=Path, help="jaxsat.instance.v1 files")
     solve.add_argument("--config", type=Path, help="TOML file with a [solve] table (see configs/)")
-    solve.add_argument("--variant", choices=("avg", "max"))
+    solve.add_argument("--variant", choices=("avg", "max", "rollout"), help="rollout: best random rollout, no tree")
     solve.add_argument("--c", type=float, help="UCT exploration coefficient")
     solve.add_argument("--simulations", type=_positive_int, help="tree expansions per instance")
     solve.add_argument("--batch-rollouts", type=_positive_int, dest="batch_rollouts", help="rollouts per expansion")
+    solve.add_argument("--rollout-policy", dest="rollout_policy", choices=("uniform", "density"),
+                       help="uniform: the paper's; density (default): see jaxsat/rollout.py")
     solve.add_argument("--seed", type=int)
     solve.add_argument("--normalize", action="store_true", default=None, help="report value / total profit")
     solve.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    solve.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
 
     check = sub.add_parser("check", help="check a schedule against its instance (NumPy, float64)")
     check.add_argument("instance", type=Path)
     check.add_argument("schedule", type=Path)
+
+    bench = sub.add_parser("bench", help="rollouts per second: kernel, full search, stock mctx")
+    bench.add_argument("files", nargs="*", type=Path, help="instance files (or use --set)")
+    bench.add_argument("--set", dest="set_name", help="generate the instances of this set in memory (e.g. 15-500)")
+    bench.add_argument("--instances", type=_positive_int, default=None, help="instances per batch (K; default: the files given, or 1 for --set)")
+    bench.add_argument("--batch-rollouts", type=_positive_int, dest="batch_rollouts", default=512)
+    bench.add_argument("--simulations", type=_positive_int, default=64)
+    bench.add_argument("--variant", choices=("avg", "max"), default="max")
+    bench.add_argument("--c", type=float, default=10.0)
+    bench.add_argument("--rollout-policy", dest="rollout_policy", choices=("uniform", "density"), default="density")
+    bench.add_argument("--repeats", type=_positive_int, default=5)
+    bench.add_argument("--no-mctx", action="store_true", help="skip the stock mctx comparison")
+    bench.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    bench.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
+
+    exact = sub.add_parser("exact", help="solve one instance with OR-Tools CP-SAT (optimum or bound)")
+    exact.add_argument("instance", type=Path)
+    exact.add_argument("--time-limit", type=float, default=60.0, help="seconds (deterministic time unless --wall-clock)")
+    exact.add_argument("--wall-clock", action="store_true", help="limit in wall-clock seconds (not reproducible at the limit)")
+    exact.add_argument("--workers", type=_positive_int, default=1)
+    exact.add_argument("--seed", type=int, default=0)
+    exact.add_argument("--out", type=Path, required=True, help="schedule file to write")
+
+    greedy = sub.add_parser("greedy", help="greedy insertion baseline (see jaxsat/greedy.py)")
+    greedy.add_argument("files", nargs="+", type=Path)
+    greedy.add_argument("--normalize", action="store_true")
+    greedy.add_argument("--out", type=Path, default=Path("results"))
+
+    report = sub.add_parser("report", help="mean value and seconds of solve output folders (summary.csv)")
+    report.add_argument("folders", nargs="+", type=Path)
 
     gen = sub.add_parser("generate", help="generate benchmark sets shaped like the paper's")
     gen.add_argument("--set", required=True, dest="set_name", help="orbits-tasks, e.g. 9-10 (see docs/instances.md)")
@@ -52,8 +85,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command in ("solve", "bench") and not args.no_cache:
+        from .compile_cache import enable_compilation_cache
+
+        enable_compilation_cache()
     try:
-        return {"solve": cmd_solve, "check": cmd_check, "generate": cmd_generate}[args.command](args)
+        return {"solve": cmd_solve, "check": cmd_check, "generate": cmd_generate, "bench": cmd_bench, "report": cmd_report,
+         "exact": cmd_exact, "greedy": cmd_greedy}[
+            args.command
+        ](args)
     except InstanceError as e:
         print(f"jaxsat: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -72,20 +112,39 @@ def resolve_settings(args) -> dict:
     return settings
 
 
-def cmd_solve(args) -> int:
+def load_all(files: list[Path], out: Path):
+    """Validate every file (and the output folder) before any work is done."""
     from .instance import load_instance
 
-    settings = resolve_settings(args)
-    instances = [load_instance(f) for f in args.files]  # every file validated before any work
+    instances = [load_instance(f) for f in files]
     seen: dict[str, Path] = {}
-    for f, inst in zip(args.files, instances):
+    for f, inst in zip(files, instances):
         if inst.name in seen:
             raise InstanceError(str(f), "$.name", f"duplicate instance name {inst.name!r} (also in {seen[inst.name]})")
         seen[inst.name] = f
-    if args.out.exists() and not args.out.is_dir():
-        raise InstanceError(str(args.out), "--out", "exists and is not a folder")
+    if out.exists() and not out.is_dir():
+        raise InstanceError(str(out), "--out", "exists and is not a folder")
+    return instances
 
+
+def write_results(results, out: Path, normalize: bool, extra_solver: dict) -> None:
+    """Write every checked schedule, summary.csv, and print the table."""
     from .report import summary_csv, summary_rows, table, write_atomic, write_json
+
+    for r in results:
+        r.document["solver"]["config"] = extra_solver
+        if normalize:
+            r.document["normalized_value"] = r.report.value / float(r.instance.profit.sum())
+        write_json(out / f"{r.instance.name}.schedule.json", r.document)
+    rows = summary_rows(results, normalize)
+    write_atomic(out / "summary.csv", summary_csv(rows))
+    print(table(rows))
+
+
+def cmd_solve(args) -> int:
+    settings = resolve_settings(args)
+    instances = load_all(args.files, args.out)
+
     from .search import SearchConfig
     from .solve import Solver
 
@@ -94,16 +153,10 @@ def cmd_solve(args) -> int:
         c=settings["c"],
         simulations=settings["simulations"],
         batch_rollouts=settings["batch_rollouts"],
+        rollout_policy=settings["rollout_policy"],
     )
     results = Solver(config, seed=settings["seed"]).solve(instances)
-    for r in results:
-        r.document["solver"]["config"] = {**settings, "config_file": str(args.config) if args.config else None}
-        if settings["normalize"]:
-            r.document["normalized_value"] = r.report.value / float(r.instance.profit.sum())
-        write_json(args.out / f"{r.instance.name}.schedule.json", r.document)
-    rows = summary_rows(results, settings["normalize"])
-    write_atomic(args.out / "summary.csv", summary_csv(rows))
-    print(table(rows))
+    write_results(results, args.out, settings["normalize"], {**settings, "config_file": str(args.config) if args.config else None})
     compile_s = sum({r.bucket: r.compile_seconds for r in results}.values())
     total = sum(r.seconds for r in results)
     print(f"\n{len(results)} schedules checked and written to {args.out}/ "
@@ -128,6 +181,70 @@ def cmd_check(args) -> int:
     verdict = "feasible" if report.feasible else f"INFEASIBLE ({len(report.violations)} violations)"
     print(f"{args.schedule}: {verdict}; {report.observations} observations; expected value {report.value:.6f}")
     return 0 if report.feasible else 1
+
+
+def cmd_bench(args) -> int:
+    from .bench import format_table, run_bench
+    from .generate import SETS, generate_instance
+    from .instance import load_instance
+    from .search import SearchConfig
+
+    if args.set_name is not None:
+        if args.files:
+            raise InstanceError("--set", args.set_name, "give instance files or --set, not both")
+        if args.set_name not in SETS:
+            raise InstanceError("--set", args.set_name, f"unknown set (known: {', '.join(SETS)})")
+        instances = [generate_instance(args.set_name, i, 0) for i in range(args.instances or 1)]
+    elif args.files:
+        loaded = [load_instance(f) for f in args.files]
+        count = args.instances or len(loaded)
+        instances = [loaded[i % len(loaded)] for i in range(count)]
+    else:
+        raise InstanceError("bench", "FILES", "give instance files or --set NAME")
+    config = SearchConfig(
+        variant=args.variant,
+        c=args.c,
+        simulations=args.simulations,
+        batch_rollouts=args.batch_rollouts,
+        rollout_policy=args.rollout_policy,
+    )
+    result = run_bench(instances, config, repeats=args.repeats, with_mctx=not args.no_mctx)
+    print(format_table(result))
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+def cmd_exact(args) -> int:
+    from .exact import solve_exact
+    from .instance import load_instance
+    from .report import write_json
+
+    inst = load_instance(args.instance)
+    if args.out.is_dir():
+        raise InstanceError(str(args.out), "--out", "is a folder; give the schedule file to write")
+    r = solve_exact(inst, time_limit=args.time_limit, seed=args.seed, workers=args.workers, deterministic=not args.wall_clock)
+    write_json(args.out, r.document)
+    note = f" (relaxed objective for {len(r.relaxed_tasks)} tasks: bound only)" if r.relaxed_tasks else ""
+    print(f"{inst.name}: status {r.status}, value {r.value:.6f}, best bound {r.bound:.6f}, {r.seconds:.2f} s{note}")
+    print(f"checked schedule written to {args.out}")
+    return 0
+
+
+def cmd_greedy(args) -> int:
+    from .greedy import solve_greedy
+
+    instances = load_all(args.files, args.out)
+    write_results([solve_greedy(inst) for inst in instances], args.out, args.normalize, {"solver": "greedy"})
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .report import summarize_folders, table
+
+    rows = summarize_folders(args.folders)
+    print(table(rows, columns=list(rows[0])))
+    return 0
 
 
 def cmd_generate(args) -> int:

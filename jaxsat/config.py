@@ -10,6 +10,7 @@ import tomllib
 from pathlib import Path
 
 from .instance import InstanceError
+from .rollout import POLICIES
 from .search import VARIANTS
 
 DEFAULTS: dict = {
@@ -17,11 +18,20 @@ DEFAULTS: dict = {
     "c": 10.0,
     "simulations": 256,
     "batch_rollouts": 512,
+    "rollout_policy": "density",
     "seed": 0,
     "normalize": False,
 }
 
-_TYPES = {"variant": str, "c": (int, float), "simulations": int, "batch_rollouts": int, "seed": int, "normalize": bool}
+_TYPES = {
+    "variant": str,
+    "c": (int, float),
+    "simulations": int,
+    "batch_rollouts": int,
+    "rollout_policy": str,
+    "seed": int,
+    "normalize": bool,
+}
 
 
 class ConfigError(InstanceError):
@@ -56,6 +66,8 @@ def validate_setting(key: str, value, error):
         raise error(f"expected {want.__name__ if isinstance(want, type) else 'a number'}, got {value!r}")
     if key == "variant" and value not in VARIANTS:
         raise error(f"must be one of {', '.join(VARIANTS)}, got {value!r}")
+    if key == "rollout_policy" and value not in POLICIES:
+        raise error(f"must be one of {', '.join(POLICIES)}, got {value!r}")
     if key in ("simulations", "batch_rollouts") and value < 1:
         raise error(f"must be >= 1, got {value}")
     if key == "c" and not 0 <= value < float("inf"):

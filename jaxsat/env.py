@@ -68,8 +68,18 @@ def _orbit_rows(problem: Problem, state: State):
     return k, begin, slew
 
 
-def legal_actions(problem: Problem, state: State) -> chex.Array:
-    """[W + 1] bool: windows that fit in time, memory and energy, then "end orbit"."""
+def legal_actions(problem: Problem, state: State, end_when_stuck: bool = False) -> chex.Array:
+    """[W + 1] bool: windows that fit in time, memory and energy, then "end orbit".
+
+    With `end_when_stuck`, "end orbit" is legal only when no window fits. That loses nothing:
+    budgets and time do not carry over to the next orbit, so adding a window that fits never
+    lowers the value, and every schedule stays reachable from one that ends later.
+    """
+    return window_fits_and_end(problem, state, end_when_stuck)[0]
+
+
+def window_fits_and_end(problem: Problem, state: State, end_when_stuck: bool = False):
+    """(legal [W + 1] bool, finish [W] float32): legality as above, and when each window would end."""
     k, begin, slew = _orbit_rows(problem, state)
     # rollout.batch_rollout_values repeats these expressions in this order: keep them in step.
     fits = (
@@ -78,7 +88,8 @@ def legal_actions(problem: Problem, state: State) -> chex.Array:
         & (state.memory + problem.memory_need[k] <= problem.memory_capacity[k])
         & (state.energy + problem.energy_need[k] + slew <= problem.energy_capacity[k])
     )
-    return jnp.append(fits, True) & ~state.done
+    end = ~jnp.any(fits) if end_when_stuck else True
+    return jnp.append(fits, end) & ~state.done, begin + problem.duration[k]
 
 
 def step(problem: Problem, state: State, action: chex.Array) -> State:

@@ -65,3 +65,32 @@ def table(rows: Sequence[dict], columns: Sequence[str] = SUMMARY_COLUMNS) -> str
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(line, widths)).rstrip() for line in cells]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def summarize_folders(folders: Sequence[Path]) -> list[dict]:
+    """One row per `solve --out` folder: mean value and seconds over its summary.csv."""
+    from .instance import InstanceError
+
+    rows = []
+    for folder in folders:
+        path = Path(folder) / "summary.csv"
+        try:
+            with open(path, newline="") as f:
+                records = list(csv.DictReader(f))
+        except OSError as e:
+            raise InstanceError(str(path), "$", f"cannot read: {e.strerror or e}") from None
+        if not records or set(SUMMARY_COLUMNS) - set(records[0]):
+            raise InstanceError(str(path), "$", f"not a jaxsat summary (columns {', '.join(SUMMARY_COLUMNS)})")
+        values = [float(r["value"]) for r in records]
+        seconds = [float(r["seconds"]) for r in records]
+        rows.append(
+            {
+                "folder": str(folder),
+                "instances": len(records),
+                "variant": ",".join(sorted({r["variant"] for r in records})),
+                "mean_value": f"{sum(values) / len(values):.3f}",
+                "mean_seconds": f"{sum(seconds) / len(seconds):.3f}",
+                "all_feasible": all(r["feasible"] == "True" for r in records),
+            }
+        )
+    return rows

@@ -7,6 +7,16 @@ over the legal actions (the tests check it with a chi-square test). Packing the 
 the hash's low 12 bits makes that arg-max a single unsigned max-reduction, which vectorises, where
 an arg-max or a cumulative sum over the legal mask does not on CPU.
 
+Policies (static):
+- "uniform" (the paper's): the arg-max above, "end orbit" always among the legal actions;
+- "density" (the default): "end orbit" only when no window fits (see `env.legal_actions`), and
+  each legal window is a candidate with probability 1/2 (the top bit of its hash); the candidate
+  with the highest marginal expected profit per second of orbit time it uses,
+  w_i·fail_i·p / (finish − end of the last observation), is taken; with no candidate, a uniform
+  legal action. Uniform rollouts jump to a random future window and skip the ones between, so in
+  dense orbits they fill a fraction of the budget (measured in docs/BENCHMARKS.md); the coin keeps
+  the rollouts random, so the tree still sees varied completions.
+
 Two implementations share that stream and must agree action for action (tested):
 - `rollout`: the plain reference, one lane, `env.legal_actions` + `env.step` in a while loop; with
   `trace` it records the actions, which is how the search replays its best rollout.
@@ -50,13 +60,40 @@ def action_scores(seed: chex.Array, t: chex.Array, num_actions: int) -> chex.Arr
     return (h & ~jnp.uint32(_INDEX_BITS)) | actions
 
 
+POLICIES = ("uniform", "density")
+
+
 def choose(legal: chex.Array, scores: chex.Array) -> chex.Array:
     """The legal action with the highest score ([..., A] -> [...] int32; needs one legal action)."""
     best = jnp.max(jnp.where(legal, scores, jnp.uint32(0)), axis=-1)
     return (best & jnp.uint32(_INDEX_BITS)).astype(jnp.int32)
 
 
-def rollout(problem: Problem, state: env.State, key: chex.PRNGKey, trace: chex.Array | None = None, offset=0):
+def density(profit: chex.Array, fail: chex.Array, p: chex.Array, finish: chex.Array, now: chex.Array) -> chex.Array:
+    """Marginal expected profit per second of orbit time: w·fail·p / (finish − now), per window.
+
+    Both kernels call this with the same operands, so they round the same way."""
+    return profit * fail * p / jnp.maximum(finish - now, 1e-3)
+
+
+def choose_by_policy(policy: str, legal: chex.Array, scores: chex.Array, priority: chex.Array | None) -> chex.Array:
+    """One rollout step's action ([..., A] legal and scores, [..., W] priority -> [...] int32)."""
+    uniform = choose(legal, scores)
+    if policy == "uniform":
+        return uniform
+    candidate = legal[..., :-1] & ((scores[..., :-1] >> 31) == 1)
+    best = jnp.argmax(jnp.where(candidate, priority, -jnp.inf), axis=-1).astype(jnp.int32)
+    return jnp.where(jnp.any(candidate, axis=-1), best, uniform)
+
+
+def end_when_stuck(policy: str) -> bool:
+    """Whether "end orbit" is pruned while a window fits (every policy but the paper's)."""
+    return policy != "uniform"
+
+
+def rollout(
+    problem: Problem, state: env.State, key: chex.PRNGKey, trace: chex.Array | None = None, offset=0, policy: str = "uniform"
+):
     """Reference rollout of one lane.
 
     Returns (final value [] float32, trace). If `trace` ([L] int32) is given, the actions are
@@ -69,7 +106,14 @@ def rollout(problem: Problem, state: env.State, key: chex.PRNGKey, trace: chex.A
 
     def body(carry):
         t, s, buf = carry
-        a = choose(env.legal_actions(problem, s), action_scores(seed, t, a_count))
+        legal, finish = env.window_fits_and_end(problem, s, end_when_stuck(policy))
+        priority = None
+        if policy == "density":
+            k = jnp.minimum(s.orbit, problem.task.shape[0] - 1)
+            task = problem.task[k]
+            now = jnp.where(s.last >= 0, s.time, 0.0)
+            priority = density(problem.profit[task], s.fail[task], problem.p[k], finish, now)
+        a = choose_by_policy(policy, legal, action_scores(seed, t, a_count), priority)
         if record:
             buf = buf.at[offset + t].set(a, mode="drop")
         return t + 1, env.step(problem, s, a), buf
@@ -78,12 +122,12 @@ def rollout(problem: Problem, state: env.State, key: chex.PRNGKey, trace: chex.A
     return env.value(problem, final), (buf if record else None)
 
 
-def reference_rollout_values(problem: Problem, state: env.State, keys: chex.PRNGKey) -> chex.Array:
+def reference_rollout_values(problem: Problem, state: env.State, keys: chex.PRNGKey, policy: str = "uniform") -> chex.Array:
     """[B] values of B rollouts from one state: `rollout` vmapped over `keys` ([B, 2])."""
-    return jax.vmap(lambda k: rollout(problem, state, k)[0])(keys)
+    return jax.vmap(lambda k: rollout(problem, state, k, policy=policy)[0])(keys)
 
 
-def batch_rollout_values(problem: Problem, state: env.State, keys: chex.PRNGKey) -> chex.Array:
+def batch_rollout_values(problem: Problem, state: env.State, keys: chex.PRNGKey, policy: str = "uniform") -> chex.Array:
     """[B] values of B rollouts from one state; equal to `reference_rollout_values`, faster.
 
     The carry holds per lane only what changes (orbit, last window, time, budgets used, used
@@ -116,8 +160,15 @@ def batch_rollout_values(problem: Problem, state: env.State, keys: chex.PRNGKey)
             & (s.memory[:, None] + problem.memory_need[k] <= problem.memory_capacity[k][:, None])
             & (s.energy[:, None] + problem.energy_need[k] + slew <= problem.energy_capacity[k][:, None])
         )
-        legal = jnp.concatenate([fits, jnp.ones((b, 1), bool)], axis=1)
-        a = choose(legal, action_scores(seeds, t, w + 1))
+        end = ~jnp.any(fits, axis=1, keepdims=True) if end_when_stuck(policy) else jnp.ones((b, 1), bool)
+        legal = jnp.concatenate([fits, end], axis=1)
+        priority = None
+        if policy == "density":
+            task = problem.task[k]
+            now = jnp.where(s.last >= 0, s.time, 0.0)[:, None]
+            fail = jnp.take_along_axis(s.fail, task, axis=1)
+            priority = density(problem.profit[task], fail, problem.p[k], begin + problem.duration[k], now)
+        a = choose_by_policy(policy, legal, action_scores(seeds, t, w + 1), priority)
 
         live = ~s.done
         ends = live & (a == w)

@@ -28,10 +28,10 @@ import jax.numpy as jnp
 
 from . import env
 from .padding import Problem
-from .rollout import batch_rollout_values, reference_rollout_values, rollout
+from .rollout import POLICIES, batch_rollout_values, end_when_stuck, reference_rollout_values, rollout
 from .tree import NO_NODE, Tree, add_child, backup, init_tree, node_state, path_actions
 
-VARIANTS = ("avg", "max")
+VARIANTS = ("avg", "max", "rollout")  # "rollout": no tree, the best of S x B rollouts from the root
 ROLLOUT_KERNELS = {"fast": batch_rollout_values, "reference": reference_rollout_values}
 
 
@@ -39,17 +39,20 @@ ROLLOUT_KERNELS = {"fast": batch_rollout_values, "reference": reference_rollout_
 class SearchConfig:
     """Static search settings (part of the compiled function's identity)."""
 
-    variant: str = "max"  # "avg" or "max"
+    variant: str = "max"  # "avg", "max", or the tree-less baseline "rollout"
     c: float = 10.0  # UCT exploration coefficient, in units of raw profit
     simulations: int = 256  # tree expansions per instance
     batch_rollouts: int = 512  # random rollouts per expansion (B)
     kernel: str = "fast"  # rollout implementation: "fast" or the plain "reference" (same results)
+    rollout_policy: str = "density"  # "uniform" (the paper's) or "density" (see rollout.py)
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
         if self.kernel not in ROLLOUT_KERNELS:
             raise ValueError(f"kernel must be one of {tuple(ROLLOUT_KERNELS)}, got {self.kernel!r}")
+        if self.rollout_policy not in POLICIES:
+            raise ValueError(f"rollout_policy must be one of {POLICIES}, got {self.rollout_policy!r}")
         if self.simulations < 1 or self.batch_rollouts < 1:
             raise ValueError("simulations and batch_rollouts must be >= 1")
         if not self.c >= 0:
@@ -107,6 +110,8 @@ def select(tree: Tree, key: chex.PRNGKey, config: SearchConfig):
         return next_node, action, expand, stop
 
     root = jnp.int32(0)
+    if config.variant == "rollout":  # no tree: every simulation evaluates the root again
+        return root, jnp.int32(0), jnp.bool_(False)
     # A solved root (max variant) means the tree holds every schedule: nothing left to expand, and
     # the simulation only adds rollouts from the root.
     finished = tree.state.done[root] | (tree.solved[root] if config.variant == "max" else False)
@@ -123,12 +128,12 @@ def simulate(problem: Problem, key: chex.PRNGKey, config: SearchConfig, sim: che
     # Write the child unconditionally (an unexpanded slot is never read) and link it only when
     # expanding: a lax.cond here would, under vmap, copy the whole tree every simulation.
     linked = tree.children[node, action]
-    tree = add_child(tree, problem, node, action, new)
+    tree = add_child(tree, problem, node, action, new, end_when_stuck(config.rollout_policy))
     tree = tree.replace(children=tree.children.at[node, action].set(jnp.where(expand, new, linked)))
     leaf = jnp.where(expand, new, node)
 
     lane_keys = jax.random.split(rollout_key, config.batch_rollouts)
-    values = ROLLOUT_KERNELS[config.kernel](problem, node_state(tree, leaf), lane_keys)
+    values = ROLLOUT_KERNELS[config.kernel](problem, node_state(tree, leaf), lane_keys, config.rollout_policy)
     best = jnp.argmax(values)
     return backup(tree, leaf, config.batch_rollouts, jnp.sum(values), values[best], lane_keys[best])
 
@@ -159,24 +164,26 @@ def final_node(tree: Tree, config: SearchConfig) -> chex.Array:
     return jax.lax.while_loop(goes_on, body, jnp.int32(0))
 
 
-def complete(problem: Problem, tree: Tree, node: chex.Array) -> chex.Array:
+def complete(problem: Problem, tree: Tree, node: chex.Array, config: SearchConfig) -> chex.Array:
     """[L] actions: root -> node's best leaf through the tree, then that leaf's best rollout replayed."""
     length = env.max_episode_length(problem)
     leaf = tree.best_leaf[node]
     prefix = path_actions(tree, leaf, length)
-    _, actions = rollout(problem, node_state(tree, leaf), tree.best_key[node], trace=prefix, offset=tree.depth[leaf])
+    _, actions = rollout(
+        problem, node_state(tree, leaf), tree.best_key[node], trace=prefix, offset=tree.depth[leaf], policy=config.rollout_policy
+    )
     return actions
 
 
 def search(problem: Problem, key: chex.PRNGKey, config: SearchConfig) -> SearchOutput:
     """Run `config.simulations` simulations on one (unbatched) padded problem."""
-    tree = init_tree(problem, config.simulations + 1)
+    tree = init_tree(problem, config.simulations + 1, end_when_stuck(config.rollout_policy))
     tree = jax.lax.fori_loop(0, config.simulations, partial(simulate, problem, key, config), tree)
     end = final_node(tree, config)
     return SearchOutput(
-        tree_actions=complete(problem, tree, end),
+        tree_actions=complete(problem, tree, end, config),
         tree_value=tree.value_max[end],
-        incumbent_actions=complete(problem, tree, jnp.int32(0)),
+        incumbent_actions=complete(problem, tree, jnp.int32(0), config),
         incumbent_value=tree.value_max[0],
         nodes=1 + jnp.sum(tree.children >= 0, dtype=jnp.int32),
         max_depth=jnp.max(jnp.where(tree.visits > 0, tree.depth, 0)),

@@ -97,6 +97,7 @@ class Solver:
             "simulations": cfg.simulations,
             "batch_rollouts": cfg.batch_rollouts,
             "kernel": cfg.kernel,
+            "rollout_policy": cfg.rollout_policy,
             "rollouts": cfg.simulations * cfg.batch_rollouts,
             "seed": self.seed,
             "winner": winner,

@@ -37,8 +37,8 @@ class Tree:
     state: env.State  # every field with a leading [T]: the env state at each node
 
 
-def init_tree(problem: Problem, capacity: int) -> Tree:
-    """An empty tree of `capacity` nodes holding only the root."""
+def init_tree(problem: Problem, capacity: int, end_when_stuck: bool = False) -> Tree:
+    """An empty tree of `capacity` nodes holding only the root (see `env.legal_actions`)."""
     a = env.num_actions(problem)
     root = env.init(problem)
     states = jax.tree.map(lambda x: jnp.broadcast_to(x, (capacity,) + x.shape), root)
@@ -50,7 +50,7 @@ def init_tree(problem: Problem, capacity: int) -> Tree:
         action=jnp.full(capacity, NO_NODE, jnp.int32),
         depth=jnp.zeros(capacity, jnp.int32),
         children=jnp.full((capacity, a), NO_NODE, jnp.int32),
-        legal=jnp.zeros((capacity, a), bool).at[0].set(env.legal_actions(problem, root)),
+        legal=jnp.zeros((capacity, a), bool).at[0].set(env.legal_actions(problem, root, end_when_stuck)),
         solved=jnp.zeros(capacity, bool).at[0].set(root.done),
         best_leaf=jnp.zeros(capacity, jnp.int32),
         best_key=jnp.zeros((capacity, 2), jnp.uint32),
@@ -62,7 +62,9 @@ def node_state(tree: Tree, node: chex.Array) -> env.State:
     return jax.tree.map(lambda x: x[node], tree.state)
 
 
-def add_child(tree: Tree, problem: Problem, parent: chex.Array, action: chex.Array, node: chex.Array) -> Tree:
+def add_child(
+    tree: Tree, problem: Problem, parent: chex.Array, action: chex.Array, node: chex.Array, end_when_stuck: bool = False
+) -> Tree:
     """Write the child reached by `action` from `parent` into slot `node`."""
     state = env.step(problem, node_state(tree, parent), action)
     return tree.replace(
@@ -70,7 +72,7 @@ def add_child(tree: Tree, problem: Problem, parent: chex.Array, action: chex.Arr
         action=tree.action.at[node].set(action),
         depth=tree.depth.at[node].set(tree.depth[parent] + 1),
         children=tree.children.at[parent, action].set(node),
-        legal=tree.legal.at[node].set(env.legal_actions(problem, state)),
+        legal=tree.legal.at[node].set(env.legal_actions(problem, state, end_when_stuck)),
         solved=tree.solved.at[node].set(state.done),
         state=jax.tree.map(lambda xs, x: xs.at[node].set(x), tree.state, state),
     )

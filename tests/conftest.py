@@ -1,5 +1,7 @@
 import json
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +15,9 @@ from jaxsat.instance import instance_to_json, load_instance  # noqa: E402
 from jaxsat.search import SearchConfig  # noqa: E402
 
 FIXTURES = Path(__file__).parent / "fixtures"
+
+# Commands run in-process enable JAX's persistent cache: keep it out of the user's home.
+os.environ.setdefault("JAXSAT_CACHE_DIR", tempfile.mkdtemp(prefix="jaxsat-test-cache-"))
 
 # One small budget shared by most tests, so compiled searches are reused across tests.
 SMALL = SearchConfig(variant="max", c=10.0, simulations=256, batch_rollouts=64)

@@ -1,6 +1,7 @@
 """The rollout kernels: uniform over legal actions, and the fast kernel equal to the reference."""
 
 import dataclasses
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -58,9 +59,10 @@ def problems(tiny_instances):
     return [jax.tree.map(jnp.asarray, pad_instance(i)) for i in insts]
 
 
-def test_fast_kernel_equals_reference(problems):
-    fast = jax.jit(batch_rollout_values)
-    reference = jax.jit(reference_rollout_values)
+@pytest.mark.parametrize("policy", ["uniform", "density"])
+def test_fast_kernel_equals_reference(problems, policy):
+    fast = jax.jit(partial(batch_rollout_values, policy=policy))
+    reference = jax.jit(partial(reference_rollout_values, policy=policy))
     for n, problem in enumerate(problems):
         keys = jax.random.split(jax.random.PRNGKey(n), 64)
         state = env.init(problem)
@@ -69,6 +71,15 @@ def test_fast_kernel_equals_reference(problems):
         a = int(np.flatnonzero(np.asarray(env.legal_actions(problem, state)))[0])
         mid = env.step(problem, state, jnp.int32(a))
         np.testing.assert_array_equal(np.asarray(fast(problem, mid, keys)), np.asarray(reference(problem, mid, keys)))
+
+
+def test_density_rollouts_fill_orbits_better_than_uniform():
+    # The reason for the default policy: on a dense 9-60 instance uniform rollouts leave most of
+    # each orbit's budget unused.
+    problem = jax.tree.map(jnp.asarray, pad_instance(generate_instance("9-60", 0, 0)))
+    keys = jax.random.split(jax.random.PRNGKey(0), 256)
+    means = {p: float(jnp.mean(batch_rollout_values(problem, env.init(problem), keys, p))) for p in ("uniform", "density")}
+    assert means["density"] > 1.3 * means["uniform"], means
 
 
 def test_search_same_schedule_with_either_kernel(tiny_instances):

@@ -1,0 +1,189 @@
+"""`jaxsat bench`: rollouts per second of the kernel, of the full search, and of stock mctx.
+
+Every figure is the median of several timed repetitions after a warm-up call, all measured in the
+same process on the same instances, so ratios between them are meaningful on a noisy machine.
+
+- kernel: `batch_rollout_values` from the root of each of K instances, B rollouts each;
+- search: `batched_search` (S simulations x B rollouts on each of K instances), every rollout
+  done inside the select/expand/rollout/backup loop counted;
+- mctx: stock `mctx.search` over the same K instances with a UCT interior selector and, as the
+  value of each new node, the mean of B rollouts of the same kernel.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from dataclasses import dataclass
+from functools import partial
+from typing import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import env
+from .instance import Instance
+from .padding import Problem, bucket_shape, pad_instance, stack_problems
+from .provenance import runtime_info
+from .rollout import batch_rollout_values, end_when_stuck
+from .search import SearchConfig, batched_search
+from .solve import instance_key
+
+
+@dataclass
+class Timing:
+    first_call_s: float  # compile + first run
+    median_s: float
+    runs_s: list[float]
+
+
+def time_calls(fn: Callable, make_args: Callable[[int], tuple], repeats: int) -> Timing:
+    """Warm up with args(0) (compiles), then time `repeats` calls on args(1..repeats)."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*make_args(0)))
+    first = time.perf_counter() - t0
+    runs = []
+    for r in range(1, repeats + 1):
+        args = jax.block_until_ready(make_args(r))
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        runs.append(time.perf_counter() - t0)
+    return Timing(first, statistics.median(runs), runs)
+
+
+def _kernel(problems: Problem, keys, batch_rollouts: int, policy: str):
+    def one(problem, key):
+        return batch_rollout_values(problem, env.init(problem), jax.random.split(key, batch_rollouts), policy)
+
+    return jax.vmap(one)(problems, keys)
+
+
+def mctx_search(problems: Problem, keys, config: SearchConfig):
+    """Stock mctx.search with UCT selection and rollout values, batched over K instances."""
+    import mctx
+
+    num_actions = problems.task.shape[-1] + 1
+    b = config.batch_rollouts
+    pruned = end_when_stuck(config.rollout_policy)
+
+    def leaf_value(problem, state, key):
+        return jnp.mean(batch_rollout_values(problem, state, jax.random.split(key, b), config.rollout_policy))
+
+    def recurrent_fn(params, rng_key, action, embedding):
+        state, _ = embedding
+        k = action.shape[0]
+
+        def one(problem, s, a, key):
+            nxt = env.step(problem, s, a)
+            nxt = jax.tree.map(lambda x, y: jnp.where(s.done, x, y), s, nxt)  # terminal is absorbing
+            return nxt, env.legal_actions(problem, nxt, pruned), leaf_value(problem, nxt, key)
+
+        nxt, legal, value = jax.vmap(one)(params, state, action, jax.random.split(rng_key, k))
+        out = mctx.RecurrentFnOutput(
+            reward=jnp.zeros(k),
+            discount=jnp.where(nxt.done, 0.0, 1.0),
+            prior_logits=jnp.zeros((k, num_actions)),
+            value=value,
+        )
+        return out, (nxt, legal)
+
+    def uct(rng_key, tree, node_index, depth=None):
+        del rng_key, depth
+        _, legal = jax.tree.map(lambda x: x[node_index], tree.embeddings)
+        n = tree.children_visits[node_index].astype(jnp.float32)
+        parent_visits = jnp.maximum(tree.node_visits[node_index], 1).astype(jnp.float32)
+        score = tree.qvalues(node_index) + config.c * jnp.sqrt(jnp.log(parent_visits) / jnp.maximum(n, 1.0))
+        score = jnp.where(n == 0, jnp.inf, score)
+        return jnp.argmax(jnp.where(legal, score, -jnp.inf)).astype(jnp.int32)
+
+    root_states = jax.vmap(env.init)(problems)
+    root_legal = jax.vmap(partial(env.legal_actions, end_when_stuck=pruned))(problems, root_states)
+    k = keys.shape[0]
+    root_values = jax.vmap(leaf_value)(problems, root_states, keys)
+    root = mctx.RootFnOutput(prior_logits=jnp.zeros((k, num_actions)), value=root_values, embedding=(root_states, root_legal))
+    tree = mctx.search(
+        params=problems,
+        rng_key=keys[0],
+        root=root,
+        recurrent_fn=recurrent_fn,
+        root_action_selection_fn=uct,
+        interior_action_selection_fn=uct,
+        num_simulations=config.simulations,
+        invalid_actions=~root_legal,
+    )
+    return tree.node_values[:, 0]
+
+
+def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int = 5, with_mctx: bool = True) -> dict:
+    """Measure the three throughputs on `instances` (one bucket: all padded to the largest shape)."""
+    shape = tuple(max(dims) for dims in zip(*(bucket_shape(i) for i in instances)))
+    problems = stack_problems([pad_instance(i, shape) for i in instances])
+    k, b, s = len(instances), config.batch_rollouts, config.simulations
+    base = jnp.stack([instance_key(0, i.name) for i in instances])
+
+    def keys_for(rep: int):
+        return (problems, jax.vmap(lambda key: jax.random.fold_in(key, rep))(base))
+
+    kernel = time_calls(jax.jit(partial(_kernel, batch_rollouts=b, policy=config.rollout_policy)), keys_for, repeats)
+
+    t0 = time.perf_counter()
+    search = jax.jit(partial(batched_search, config=config)).lower(*keys_for(0)).compile()
+    compile_s = time.perf_counter() - t0
+    full = time_calls(search, keys_for, repeats)
+
+    result = {
+        "instances": [i.name for i in instances],
+        "bucket": {"orbits": shape[0], "windows": shape[1], "tasks": shape[2], "batch": k},
+        "batch_rollouts": b,
+        "rollout_policy": config.rollout_policy,
+        "simulations": s,
+        "repeats": repeats,
+        "rollouts_per_s": k * b / kernel.median_s,
+        "search_rollouts_per_s": k * s * b / full.median_s,
+        "search_seconds_per_instance": full.median_s / k,
+        "compile_s": compile_s,
+        "kernel_runs_s": kernel.runs_s,
+        "search_runs_s": full.runs_s,
+        "tree_bytes_per_instance": tree_bytes(shape, s),
+    }
+    if with_mctx:
+        mc = time_calls(jax.jit(partial(mctx_search, config=config)), keys_for, repeats)
+        result["mctx_rollouts_per_s"] = k * (s + 1) * b / mc.median_s  # + the root's own evaluation
+        result["mctx_runs_s"] = mc.runs_s
+        result["search_over_mctx"] = result["search_rollouts_per_s"] / result["mctx_rollouts_per_s"]
+    info = runtime_info()
+    result.update(jax_version=jax.__version__, devices=info["devices"], cpu_count=os.cpu_count(), versions=info["versions"])
+    return result
+
+
+def tree_bytes(shape: tuple[int, int, int], simulations: int) -> int:
+    """Bytes of one instance's search tree (all [T, ...] arrays) for a bucket shape."""
+    _, w, n = shape
+    a = w + 1
+    t = simulations + 1
+    per_node = 4 * 7 + 8  # visits, value_sum, value_max, parent, action, depth, best_leaf; best_key
+    per_node += 4 * a + a + 1  # children, legal, solved
+    per_node += 4 * 5 + 1 + w + 4 * n  # state: orbit, last, time, memory, energy, done, used, fail
+    return t * per_node
+
+
+def format_table(r: dict) -> str:
+    rows = [
+        ("instances x batch-rollouts", f"{r['bucket']['batch']} x {r['batch_rollouts']}"),
+        ("bucket (orbits, windows, tasks)", f"{r['bucket']['orbits']}, {r['bucket']['windows']}, {r['bucket']['tasks']}"),
+        ("kernel rollouts/s", f"{r['rollouts_per_s']:,.0f}"),
+        (f"search rollouts/s ({r['simulations']} sims)", f"{r['search_rollouts_per_s']:,.0f}"),
+    ]
+    if "mctx_rollouts_per_s" in r:
+        rows.append(("stock mctx rollouts/s", f"{r['mctx_rollouts_per_s']:,.0f}"))
+        rows.append(("search / mctx", f"{r['search_over_mctx']:.1f}x"))
+    rows += [
+        ("search seconds per instance", f"{r['search_seconds_per_instance']:.3f}"),
+        ("compile seconds (search)", f"{r['compile_s']:.2f}"),
+        ("tree MiB per instance", f"{r['tree_bytes_per_instance'] / 2**20:.2f}"),
+        ("jax / devices / cpus", f"{r['jax_version']} / {', '.join(r['devices'])} / {r['cpu_count']}"),
+    ]
+    width = max(len(a) for a, _ in rows)
+    return "\n".join(f"{a.ljust(width)}  {b}" for a, b in rows) + f"\n(medians of {r['repeats']} runs after warm-up)"

@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: solve test test-all clean
+.PHONY: solve test test-all bench-plots bench-9 clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -23,6 +23,15 @@ test: $(STAMP)
 ## Everything, slow tests included.
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m ''
+
+## Scaling plots and CSV for docs/BENCHMARKS.md (installs matplotlib).
+bench-plots: $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[plot]'
+	$(BIN)/python scripts/bench_scaling.py --out docs/img
+
+## The 9-orbit quality/time table of docs/BENCHMARKS.md.
+bench-9: $(STAMP)
+	scripts/bench-9-orbit.sh results/bench-9
 
 clean:
 	rm -rf results .pytest_cache

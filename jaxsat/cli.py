@@ -61,8 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     exact = sub.add_parser("exact", help="solve one instance with OR-Tools CP-SAT (optimum or bound)")
     exact.add_argument("instance", type=Path)
-    exact.add_argument("--time-limit", type=float, default=60.0, help="seconds (deterministic time unless --wall-clock)")
-    exact.add_argument("--wall-clock", action="store_true", help="limit in wall-clock seconds (not reproducible at the limit)")
+    exact.add_argument("--time-limit", type=float, default=60.0, help="wall-clock seconds (see --deterministic)")
+    exact.add_argument("--deterministic", action="store_true",
+                       help="count the limit in CP-SAT's deterministic time: reproducible even when stopped by it")
     exact.add_argument("--workers", type=_positive_int, default=1)
     exact.add_argument("--seed", type=int, default=0)
     exact.add_argument("--out", type=Path, required=True, help="schedule file to write")
@@ -216,6 +217,10 @@ def cmd_bench(args) -> int:
 
 
 def cmd_exact(args) -> int:
+    try:
+        import ortools  # noqa: F401
+    except ImportError:
+        raise InstanceError("jaxsat exact", "ortools", "needs OR-Tools: pip install 'jaxsat[exact]'") from None
     from .exact import solve_exact
     from .instance import load_instance
     from .report import write_json
@@ -223,7 +228,7 @@ def cmd_exact(args) -> int:
     inst = load_instance(args.instance)
     if args.out.is_dir():
         raise InstanceError(str(args.out), "--out", "is a folder; give the schedule file to write")
-    r = solve_exact(inst, time_limit=args.time_limit, seed=args.seed, workers=args.workers, deterministic=not args.wall_clock)
+    r = solve_exact(inst, time_limit=args.time_limit, seed=args.seed, workers=args.workers, deterministic=args.deterministic)
     write_json(args.out, r.document)
     note = f" (relaxed objective for {len(r.relaxed_tasks)} tasks: bound only)" if r.relaxed_tasks else ""
     print(f"{inst.name}: status {r.status}, value {r.value:.6f}, best bound {r.bound:.6f}, {r.seconds:.2f} s{note}")

@@ -17,9 +17,11 @@ solution is feasible for the float64 checker; a value within 1e-6 of an integer 
 integer, so decimal inputs (e.g. 0.1 s) are not rounded away. Objective weights are scaled by
 `value_scale`; the checker recomputes the schedule's true value.
 
-Reproducibility: `random_seed` is set; with `workers` > 1 the search interleaves its workers
-(`interleave_search`), and `deterministic=True` measures the limit in CP-SAT's deterministic time
-instead of wall-clock seconds, so the same seed and inputs give the same schedule.
+Reproducibility: `random_seed` is set and, with `workers` > 1, the workers are interleaved
+(`interleave_search`), so a solve that ends before its limit (OPTIMAL, or proven infeasible) is
+reproducible. A solve stopped by a wall-clock limit may stop at a different point; with
+`deterministic=True` the limit counts CP-SAT's deterministic time instead, and the same seed and
+inputs give the same schedule (here 60 deterministic units took 180-210 wall seconds on 9-20).
 """
 
 from __future__ import annotations
@@ -64,7 +66,7 @@ def solve_exact(
     time_limit: float = 60.0,
     seed: int = 0,
     workers: int = 1,
-    deterministic: bool = True,
+    deterministic: bool = False,
     time_scale: float = 1000.0,
     value_scale: float = 1e6,
     max_subset_orbits: int = 10,

@@ -21,26 +21,14 @@ import time
 
 import numpy as np
 
-from .check import tolerance
 from .instance import Instance, Orbit
-from .schedule import realize
+from .schedule import realize, realize_orbit
 
 
 def _fits(orbit: Orbit, seq: list[int]) -> tuple[bool, float, float]:
     """(feasible, memory, energy) of `seq` by earliest-start replay."""
-    ready, mem, energy, last = -np.inf, 0.0, 0.0, None
-    for j in seq:
-        setup = orbit.setup_time[last, j] if last is not None else 0.0
-        start = max(orbit.start[j], ready + setup)
-        if start > orbit.latest_start[j] + tolerance(orbit.latest_start[j]):
-            return False, 0.0, 0.0
-        mem += orbit.memory_rate * orbit.duration[j]
-        energy += orbit.energy_rate * orbit.duration[j] + (orbit.slew_energy[last, j] if last is not None else 0.0)
-        ready, last = start + orbit.duration[j], j
-    ok = mem <= orbit.memory_capacity + tolerance(orbit.memory_capacity) and energy <= orbit.energy_capacity + tolerance(
-        orbit.energy_capacity
-    )
-    return ok, mem, energy
+    _, dropped, mem, energy = realize_orbit(orbit, seq)
+    return dropped == 0, mem, energy
 
 
 def _best_insertion(orbit: Orbit, seq: list[int], energy_now: float, j: int):

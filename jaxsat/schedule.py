@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .check import SCHEDULE_FORMAT, tolerance
-from .instance import Instance
+from .instance import Instance, Orbit
 
 
 @dataclass
@@ -42,34 +42,41 @@ def decode_actions(inst: Instance, actions, end_action: int) -> list[list[int]]:
     return out
 
 
+def realize_orbit(orbit: Orbit, seq: list[int]) -> tuple[list[tuple[int, float]], int, float, float]:
+    """Replay one orbit's window sequence at earliest starts in float64.
+
+    Returns (kept (window, start) pairs, number dropped, memory used, energy used); an observation
+    that does not fit (time window, repeat, memory, energy, within the checker's tolerance) is
+    dropped and the replay goes on from the last kept one.
+    """
+    kept: list[tuple[int, float]] = []
+    mem = energy = 0.0
+    ready, last = -np.inf, None
+    for j in seq:
+        setup = orbit.setup_time[last, j] if last is not None else 0.0
+        slew = orbit.slew_energy[last, j] if last is not None else 0.0
+        start = float(min(max(orbit.start[j], ready + setup), orbit.latest_start[j]))
+        d = orbit.duration[j]
+        # The checker's tolerance: decimal bounds like [294.1, 305.7] vs a budget of 11.6.
+        fits = (
+            max(orbit.start[j], ready + setup) <= orbit.latest_start[j] + tolerance(orbit.latest_start[j])
+            and all(j != i for i, _ in kept)
+            and mem + orbit.memory_rate * d <= orbit.memory_capacity + tolerance(orbit.memory_capacity)
+            and energy + orbit.energy_rate * d + slew <= orbit.energy_capacity + tolerance(orbit.energy_capacity)
+        )
+        if not fits:
+            continue
+        kept.append((j, start))
+        mem += orbit.memory_rate * d
+        energy += orbit.energy_rate * d + slew
+        ready, last = start + d, j
+    return kept, len(seq) - len(kept), mem, energy
+
+
 def realize(inst: Instance, windows: list[list[int]]) -> Plan:
-    """Earliest start times in float64, dropping any observation that does not fit."""
-    plan, repaired = [], 0
-    for orbit, seq in zip(inst.orbits, windows):
-        kept: list[tuple[int, float]] = []
-        mem = energy = 0.0
-        ready, last = -np.inf, None
-        for j in seq:
-            setup = orbit.setup_time[last, j] if last is not None else 0.0
-            slew = orbit.slew_energy[last, j] if last is not None else 0.0
-            start = float(min(max(orbit.start[j], ready + setup), orbit.latest_start[j]))
-            d = orbit.duration[j]
-            # The checker's tolerance: decimal bounds like [294.1, 305.7] vs a budget of 11.6.
-            fits = (
-                start <= orbit.latest_start[j] + tolerance(orbit.latest_start[j])
-                and all(j != i for i, _ in kept)
-                and mem + orbit.memory_rate * d <= orbit.memory_capacity + tolerance(orbit.memory_capacity)
-                and energy + orbit.energy_rate * d + slew <= orbit.energy_capacity + tolerance(orbit.energy_capacity)
-            )
-            if not fits:
-                repaired += 1
-                continue
-            kept.append((j, float(start)))
-            mem += orbit.memory_rate * d
-            energy += orbit.energy_rate * d + slew
-            ready, last = start + d, j
-        plan.append(kept)
-    return Plan(plan, repaired)
+    """Earliest start times in float64 for every orbit, dropping any observation that does not fit."""
+    orbits = [realize_orbit(orbit, seq) for orbit, seq in zip(inst.orbits, windows)]
+    return Plan([kept for kept, *_ in orbits], sum(dropped for _, dropped, *_ in orbits))
 
 
 def schedule_document(inst: Instance, plan: Plan, value: float, solver: dict) -> dict:

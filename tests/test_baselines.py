@@ -1,0 +1,70 @@
+"""Reference solvers: CP-SAT equals brute force; greedy and rollout-only write checked schedules."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from conftest import FIXTURES, SMALL
+from reference import brute_force_optimum
+
+from jaxsat.check import check_schedule
+from jaxsat.cli import main
+from jaxsat.exact import solve_exact
+from jaxsat.generate import generate_instance
+from jaxsat.greedy import solve_greedy
+from jaxsat.instance import load_instance
+from jaxsat.solve import Solver
+
+
+def test_exact_equals_brute_force(tiny_instances):
+    for inst in tiny_instances:
+        r = solve_exact(inst, time_limit=20.0)
+        assert r.status == "OPTIMAL", inst.name
+        assert r.value == pytest.approx(brute_force_optimum(inst), abs=1e-9), inst.name
+        assert r.bound == pytest.approx(r.value, abs=1e-5)
+        assert check_schedule(inst, r.document).feasible
+        assert r.document["solver"]["repaired"] == 0  # the integer model's rounding is conservative
+
+
+def test_exact_command(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    assert main(["exact", str(FIXTURES / "hand-2x3.instance.json"), "--time-limit", "5", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "status OPTIMAL" in printed and "value 9.300000" in printed
+    doc = json.loads(out.read_text())
+    assert doc["expected_value"] == pytest.approx(9.3) and doc["solver"]["name"] == "cp-sat"
+    assert main(["check", str(FIXTURES / "hand-2x3.instance.json"), str(out)]) == 0
+
+
+def test_exact_is_deterministic_and_relaxes_many_orbit_tasks():
+    inst = generate_instance("21-20", 0, 0)  # tasks seen in ~10 of 21 orbits: some exceed the subset limit
+    a = solve_exact(inst, time_limit=1.0, seed=3, max_subset_orbits=8, deterministic=True)
+    b = solve_exact(inst, time_limit=1.0, seed=3, max_subset_orbits=8, deterministic=True)
+    assert a.document["orbits"] == b.document["orbits"]
+    assert a.relaxed_tasks and a.status != "OPTIMAL"  # a relaxed objective is only a bound
+    assert a.bound >= a.value - 1e-6
+
+
+def test_greedy_and_rollout_only_schedules_pass_the_checker(tiny_instances):
+    instances = tiny_instances[:8] + [load_instance(FIXTURES / "hand-2x3.instance.json"), generate_instance("9-30", 0, 0)]
+    optima = [brute_force_optimum(i) for i in instances[:9]]
+    for inst, opt in zip(instances, optima + [np.inf]):
+        r = solve_greedy(inst)
+        assert check_schedule(inst, r.document).feasible
+        assert r.report.value <= opt + 1e-9
+    rollout_only = Solver(dataclasses.replace(SMALL, variant="rollout"), seed=0).solve(instances)
+    for inst, r, opt in zip(instances, rollout_only, optima + [np.inf]):
+        assert check_schedule(inst, r.document).feasible and r.report.value <= opt + 1e-9
+        assert r.document["solver"]["tree_nodes"] == 1  # no tree was built
+
+
+def test_greedy_command_writes_checked_files(tmp_path):
+    out = tmp_path / "g"
+    assert main(["greedy", str(FIXTURES / "hand-2x3.instance.json"), "--out", str(out)]) == 0
+    doc = json.loads((out / "hand-2x3.schedule.json").read_text())
+    inst = load_instance(FIXTURES / "hand-2x3.instance.json")
+    report = check_schedule(inst, doc)
+    assert report.feasible and doc["expected_value"] == report.value
+    assert report.value == pytest.approx(9.3)  # greedy happens to be optimal here
+    assert "greedy" in (out / "summary.csv").read_text()

@@ -82,7 +82,12 @@ def choose_by_policy(policy: str, legal: chex.Array, scores: chex.Array, priorit
     if policy == "uniform":
         return uniform
     candidate = legal[..., :-1] & ((scores[..., :-1] >> 31) == 1)
-    best = jnp.argmax(jnp.where(candidate, priority, -jnp.inf), axis=-1).astype(jnp.int32)
+    # A non-negative float32's bits order like the float: pack the index into the low 12 bits (a
+    # relative tie-band of 2^-11, broken by the index) and take one unsigned max, as in `choose`.
+    bits = jax.lax.bitcast_convert_type(jnp.maximum(priority, 0.0), jnp.uint32)
+    index = jnp.arange(priority.shape[-1], dtype=jnp.uint32)
+    packed = jnp.where(candidate, (bits & ~jnp.uint32(_INDEX_BITS)) | index, jnp.uint32(0))
+    best = (jnp.max(packed, axis=-1) & jnp.uint32(_INDEX_BITS)).astype(jnp.int32)
     return jnp.where(jnp.any(candidate, axis=-1), best, uniform)
 
 

@@ -33,10 +33,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .check import check_schedule
 from .instance import Instance
 from .provenance import runtime_info
-from .schedule import realize, schedule_document
+from .schedule import checked_document, realize
 
 
 def _up(x: float, scale: float) -> int:
@@ -129,7 +128,6 @@ def solve_exact(
         windows = [[] for _ in inst.orbits]
         bound = float("nan")
     plan = realize(inst, windows)
-    provisional = check_schedule(inst, schedule_document(inst, plan, None, {}))
     solver_info = {
         "name": "cp-sat",
         "status": status,
@@ -147,10 +145,7 @@ def solve_exact(
         **runtime_info(),
     }
     solver_info["versions"] = {**solver_info["versions"], "ortools": _ortools_version()}
-    document = schedule_document(inst, plan, provisional.value, solver_info)
-    report = check_schedule(inst, document)
-    if not report.feasible:
-        raise RuntimeError(f"{inst.name}: CP-SAT schedule failed the checker: {report.violations}")
+    document, report = checked_document(inst, plan, solver_info)
     return ExactResult(document, status, report.value, bound, seconds, relaxed)
 
 

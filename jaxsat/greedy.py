@@ -84,18 +84,13 @@ def greedy_windows(inst: Instance) -> list[list[int]]:
 
 def solve_greedy(inst: Instance):
     """A checked `SolveResult` of the greedy schedule."""
-    from .check import check_schedule
     from .provenance import runtime_info
-    from .schedule import schedule_document
+    from .schedule import checked_document
     from .solve import SolveResult
 
     t0 = time.perf_counter()
     plan = realize(inst, greedy_windows(inst))
     seconds = time.perf_counter() - t0
-    value = check_schedule(inst, schedule_document(inst, plan, None, {})).value
     solver = {"name": "greedy", "variant": "greedy", "repaired": plan.repaired, "times": {"seconds": seconds}, **runtime_info()}
-    document = schedule_document(inst, plan, value, solver)
-    report = check_schedule(inst, document)
-    if not report.feasible:
-        raise RuntimeError(f"{inst.name}: greedy schedule failed the checker: {report.violations}")
+    document, report = checked_document(inst, plan, solver)
     return SolveResult(inst, document, report, "greedy", 0, seconds, 0.0, None)

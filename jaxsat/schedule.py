@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .check import SCHEDULE_FORMAT, tolerance
+from .check import SCHEDULE_FORMAT, CheckReport, check_schedule, tolerance
 from .instance import Instance, Orbit
 
 
@@ -91,3 +91,20 @@ def schedule_document(inst: Instance, plan: Plan, value: float, solver: dict) ->
         ],
         "solver": solver,
     }
+
+
+def plan_value(inst: Instance, plan: Plan) -> float:
+    """The checker's expected value of a plan."""
+    return check_schedule(inst, schedule_document(inst, plan, None, {})).value
+
+
+def checked_document(inst: Instance, plan: Plan, solver: dict) -> tuple[dict, CheckReport]:
+    """The schedule document carrying the checker's value, and the checker's verdict on it.
+
+    Raises RuntimeError if the checker rejects it: a bug upstream, and such a schedule is never written.
+    """
+    document = schedule_document(inst, plan, plan_value(inst, plan), solver)
+    report = check_schedule(inst, document)
+    if not report.feasible:
+        raise RuntimeError(f"{inst.name}: {solver.get('name', 'solver')} produced an infeasible schedule: {report.violations}")
+    return document, report

@@ -15,11 +15,11 @@ from typing import Sequence
 import jax
 import numpy as np
 
-from .check import CheckReport, check_schedule
+from .check import CheckReport
 from .instance import Instance
 from .padding import group_by_bucket, pad_instance, stack_problems
 from .provenance import runtime_info
-from .schedule import Plan, decode_actions, realize, schedule_document
+from .schedule import checked_document, decode_actions, plan_value, realize
 from .search import SearchConfig, batched_search
 
 
@@ -83,12 +83,10 @@ class Solver:
         candidates = {}
         for name, actions in (("tree", out.tree_actions), ("incumbent", out.incumbent_actions)):
             plan = realize(inst, decode_actions(inst, actions, end_action))
-            report = check_schedule(inst, schedule_document(inst, plan, None, {}))
-            candidates[name] = (plan, report)
+            candidates[name] = (plan, plan_value(inst, plan))
         # Keep the better by the checker's value; the tree's path on ties.
-        winner = max(candidates, key=lambda n: (candidates[n][1].value, n == "tree"))
-        plan, _ = candidates[winner]
-        value = candidates[winner][1].value
+        winner = max(candidates, key=lambda n: (candidates[n][1], n == "tree"))
+        plan = candidates[winner][0]
         cfg = self.config
         solver = {
             "name": "jaxsat-mcts",
@@ -101,8 +99,8 @@ class Solver:
             "rollouts": cfg.simulations * cfg.batch_rollouts,
             "seed": self.seed,
             "winner": winner,
-            "tree_value": candidates["tree"][1].value,
-            "incumbent_value": candidates["incumbent"][1].value,
+            "tree_value": candidates["tree"][1],
+            "incumbent_value": candidates["incumbent"][1],
             "search_value_float32": float(out.incumbent_value),
             "repaired": plan.repaired,
             "tree_nodes": int(out.nodes),
@@ -111,8 +109,5 @@ class Solver:
             "times": {"search_seconds": seconds, "compile_seconds": compile_s},
             **runtime_info(),
         }
-        document = schedule_document(inst, plan, value, solver)
-        report = check_schedule(inst, document)
-        if not report.feasible:  # a bug in the search or realisation: never write such a schedule
-            raise RuntimeError(f"{inst.name}: search produced an infeasible schedule: {report.violations}")
+        document, report = checked_document(inst, plan, solver)
         return SolveResult(inst, document, report, winner, solver["rollouts"], seconds, compile_s, bucket)

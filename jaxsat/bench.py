@@ -21,7 +21,6 @@ from typing import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from . import env
 from .instance import Instance

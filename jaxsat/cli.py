@@ -184,17 +184,23 @@ def cmd_check(args) -> int:
     return 0 if report.feasible else 1
 
 
+def require_known_set(name: str) -> None:
+    from .generate import SETS
+
+    if name not in SETS:
+        raise InstanceError("--set", name, f"unknown set (known: {', '.join(SETS)})")
+
+
 def cmd_bench(args) -> int:
     from .bench import format_table, run_bench
-    from .generate import SETS, generate_instance
+    from .generate import generate_instance
     from .instance import load_instance
     from .search import SearchConfig
 
     if args.set_name is not None:
         if args.files:
             raise InstanceError("--set", args.set_name, "give instance files or --set, not both")
-        if args.set_name not in SETS:
-            raise InstanceError("--set", args.set_name, f"unknown set (known: {', '.join(SETS)})")
+        require_known_set(args.set_name)
         instances = [generate_instance(args.set_name, i, 0) for i in range(args.instances or 1)]
     elif args.files:
         loaded = [load_instance(f) for f in args.files]
@@ -253,12 +259,11 @@ def cmd_report(args) -> int:
 
 
 def cmd_generate(args) -> int:
-    from .generate import SETS, generate_instance
+    from .generate import generate_instance
     from .instance import instance_to_json
     from .report import write_atomic
 
-    if args.set_name not in SETS:
-        raise InstanceError("--set", args.set_name, f"unknown set (known: {', '.join(SETS)})")
+    require_known_set(args.set_name)
     for i in range(args.count):
         inst = generate_instance(args.set_name, i, args.seed)
         text = json.dumps(instance_to_json(inst), separators=(",", ":")) + "\n"

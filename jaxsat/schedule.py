@@ -55,11 +55,12 @@ def realize_orbit(orbit: Orbit, seq: list[int]) -> tuple[list[tuple[int, float]]
     for j in seq:
         setup = orbit.setup_time[last, j] if last is not None else 0.0
         slew = orbit.slew_energy[last, j] if last is not None else 0.0
-        start = float(min(max(orbit.start[j], ready + setup), orbit.latest_start[j]))
+        earliest = max(orbit.start[j], ready + setup)
+        start = float(min(earliest, orbit.latest_start[j]))  # within tolerance of latest: clamp onto it
         d = orbit.duration[j]
         # The checker's tolerance: decimal bounds like [294.1, 305.7] vs a budget of 11.6.
         fits = (
-            max(orbit.start[j], ready + setup) <= orbit.latest_start[j] + tolerance(orbit.latest_start[j])
+            earliest <= orbit.latest_start[j] + tolerance(orbit.latest_start[j])
             and all(j != i for i, _ in kept)
             and mem + orbit.memory_rate * d <= orbit.memory_capacity + tolerance(orbit.memory_capacity)
             and energy + orbit.energy_rate * d + slew <= orbit.energy_capacity + tolerance(orbit.energy_capacity)

@@ -13,18 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .instance import Instance
+from .numerics import TIME_TOL, budget_tolerance
 
 SCHEDULE_FORMAT = "jaxsat.schedule.v1"
-
-# Seconds and budget units: a start exactly at its bound may come back from JSON a few ulps off.
-ABS_TOL = 1e-6
-REL_TOL = 1e-9
-
-
-def tolerance(x: float) -> float:
-    """Allowed excess over a bound of magnitude x."""
-    return ABS_TOL + REL_TOL * abs(x)
-
 
 @dataclass
 class CheckReport:
@@ -73,7 +64,12 @@ def check_schedule(inst: Instance, schedule: dict) -> CheckReport:
     value = expected_value(inst, observed)
     claimed = schedule.get("expected_value")
     if claimed is not None:
-        if isinstance(claimed, bool) or not isinstance(claimed, (int, float)) or abs(claimed - value) > 1e-6 * max(1.0, abs(value)):
+        if (
+            isinstance(claimed, bool)
+            or not isinstance(claimed, (int, float))
+            or not np.isfinite(claimed)
+            or not abs(claimed - value) <= 1e-6 * max(1.0, abs(value))
+        ):
             bad.append(f"$.expected_value: schedule claims {claimed!r}, recomputed {value:.9g}")
     return CheckReport(not bad, value, bad, memory_used, energy_used, sum(len(c) for c in observed))
 
@@ -84,7 +80,8 @@ def _check_orbit(inst: Instance, k: int, orbit, seq, bad: list[str]) -> tuple[li
         bad.append(f"{path}: expected a list of observations")
         return [], 0.0, 0.0
     chosen: list[int] = []
-    starts: list[float] = []
+    starts: list[float] = []  # orbit-local
+    origin = orbit.origin
     seen_tasks: set[int] = set()
     for pos, obs in enumerate(seq):
         p = f"{path}[{pos}]"
@@ -104,29 +101,31 @@ def _check_orbit(inst: Instance, k: int, orbit, seq, bad: list[str]) -> tuple[li
             bad.append(f"{p}: task {int(orbit.task[j])} observed twice in orbit {k}")
         seen_tasks.add(int(orbit.task[j]))
         start = float(start)
-        if start < orbit.start[j] - tolerance(orbit.start[j]):
-            bad.append(f"{p}.start: {start:.9g} is before window {j} opens at {orbit.start[j]:.9g}")
-        if start > orbit.latest_start[j] + tolerance(orbit.latest_start[j]):
+        # Orbit-local time, absolute tolerance (numerics.py): never a slack that grows with t.
+        local = start - origin
+        if local < orbit.start[j] - origin - TIME_TOL:
+            bad.append(f"{p}.start: {start:.17g} is before window {j} opens at {orbit.start[j]:.17g}")
+        if local > orbit.latest_start[j] - origin + TIME_TOL:
             bad.append(
-                f"{p}.start: {start:.9g} + duration {orbit.duration[j]:.9g} ends after window {j} closes at {orbit.end[j]:.9g}"
+                f"{p}.start: {start:.17g} + duration {orbit.duration[j]:.9g} ends after window {j} closes at {orbit.end[j]:.17g}"
             )
         if chosen:
             a = chosen[-1]
             ready = starts[-1] + orbit.duration[a] + orbit.setup_time[a, j]
-            if start < ready - tolerance(ready):
+            if local < ready - TIME_TOL:
                 bad.append(
-                    f"{p}.start: {start:.9g} is before {ready:.9g} = start of window {a} + its duration"
+                    f"{p}.start: {start:.17g} is before {origin + ready:.17g} = start of window {a} + its duration"
                     f" + setup_time[{a}][{j}] (time order / setup)"
                 )
         chosen.append(j)
-        starts.append(start)
+        starts.append(local)
 
     observed_seconds = float(sum(orbit.duration[j] for j in chosen))
     mem = orbit.memory_rate * observed_seconds
     slew = float(sum(orbit.slew_energy[a, b] for a, b in zip(chosen, chosen[1:])))
     energy = orbit.energy_rate * observed_seconds + slew
-    if mem > orbit.memory_capacity + tolerance(orbit.memory_capacity):
+    if mem > orbit.memory_capacity + budget_tolerance(orbit.memory_capacity):
         bad.append(f"{path}: memory {mem:.9g} exceeds capacity {orbit.memory_capacity:.9g}")
-    if energy > orbit.energy_capacity + tolerance(orbit.energy_capacity):
+    if energy > orbit.energy_capacity + budget_tolerance(orbit.energy_capacity):
         bad.append(f"{path}: energy {energy:.9g} (observation + slew) exceeds capacity {orbit.energy_capacity:.9g}")
     return chosen, mem, energy

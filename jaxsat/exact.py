@@ -43,22 +43,37 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .check import tolerance
+from .numerics import TIME_TOL, budget_tolerance
 from .instance import Instance
 from .provenance import runtime_info
 from .schedule import checked_document, realize
 
 
-def _up(x: float, scale: float) -> int:
-    v = x * scale
-    r = round(v)
-    return int(r) if abs(v - r) <= 1e-6 * max(1.0, abs(v)) else math.ceil(v)
+# A scaled value within `snap` of an integer is that integer (decimal inputs such as 0.1 s, and the
+# float64 noise of orbit-local times: t - origin carries the spacing of t); otherwise it is rounded
+# towards feasibility. Absolute, like every time comparison (numerics.py): a slack relative to the
+# value would round epoch-second times by whole seconds.
+_SNAP = 1e-6
 
 
-def _down(x: float, scale: float) -> int:
+def _up(x: float, scale: float, snap: float = _SNAP) -> int:
     v = x * scale
     r = round(v)
-    return int(r) if abs(v - r) <= 1e-6 * max(1.0, abs(v)) else math.floor(v)
+    return int(r) if abs(v - r) <= snap else math.ceil(v)
+
+
+def _down(x: float, scale: float, snap: float = _SNAP) -> int:
+    v = x * scale
+    r = round(v)
+    return int(r) if abs(v - r) <= snap else math.floor(v)
+
+
+def _time_snap(o, scale: float) -> float:
+    """Snap width for orbit-local times of `o`: its times' float64 noise, scaled (at least _SNAP)."""
+    if not o.num_windows:
+        return _SNAP
+    magnitude = float(max(np.abs(o.start).max(), np.abs(o.end).max()))
+    return max(_SNAP, 4.0 * float(np.spacing(magnitude)) * scale)
 
 
 @dataclass
@@ -208,15 +223,17 @@ def orbit_window_sets(o, max_sets: int, max_states: int | None = None) -> list[t
     dur = o.duration
     memory_need = o.memory_rate * dur
     energy_need = o.energy_rate * dur
-    memory_cap = o.memory_capacity + tolerance(o.memory_capacity)
-    energy_cap = o.energy_capacity + tolerance(o.energy_capacity)
-    latest = [o.latest_start[j] + tolerance(o.latest_start[j]) for j in range(w)]
+    memory_cap = o.memory_capacity + budget_tolerance(o.memory_capacity)
+    energy_cap = o.energy_capacity + budget_tolerance(o.energy_capacity)
+    start = o.start - o.origin  # orbit-local times (numerics.py)
+    latest_start = o.latest_start - o.origin
+    latest = latest_start + TIME_TOL
     found: dict[int, tuple[int, ...]] = {0: ()}
     frontier: dict[tuple[int, int], list[tuple[float, float]]] = {}  # (set, last) -> Pareto (ready, energy)
     stack = [
-        (1 << j, j, float(o.start[j] + dur[j]), memory_need[j], energy_need[j], (j,))
+        (1 << j, j, float(start[j] + dur[j]), memory_need[j], energy_need[j], (j,))
         for j in range(w)
-        if memory_need[j] <= memory_cap and energy_need[j] <= energy_cap and o.start[j] <= latest[j]
+        if memory_need[j] <= memory_cap and energy_need[j] <= energy_cap and start[j] <= latest[j]
     ]
     states = 0
     while stack:
@@ -233,11 +250,11 @@ def orbit_window_sets(o, max_sets: int, max_states: int | None = None) -> list[t
             if mask >> j & 1 or mem + memory_need[j] > memory_cap:
                 continue
             e2 = energy + energy_need[j] + o.slew_energy[last, j]
-            earliest = max(o.start[j], ready + o.setup_time[last, j])
+            earliest = max(start[j], ready + o.setup_time[last, j])
             if e2 > energy_cap or earliest > latest[j]:
                 continue
-            start = min(earliest, o.latest_start[j])
-            stack.append((mask | 1 << j, j, float(start + dur[j]), mem + memory_need[j], e2, seq + (j,)))
+            begin = min(earliest, latest_start[j])
+            stack.append((mask | 1 << j, j, float(begin + dur[j]), mem + memory_need[j], e2, seq + (j,)))
     kept = [seq for mask, seq in found.items() if not any((mask | 1 << j) in found for j in range(w) if not mask >> j & 1)]
     return kept if len(kept) <= max_sets else None
 
@@ -258,8 +275,9 @@ def _orbit_circuit(model, o, k: int, scale: float, chosen: dict) -> dict:
     w = o.num_windows
     if w == 0:
         return {}
-    lo = [_up(o.start[j], scale) for j in range(w)]
-    hi = [_down(o.latest_start[j], scale) for j in range(w)]
+    snap = _time_snap(o, scale)  # orbit-local times (numerics.py)
+    lo = [_up(o.start[j] - o.origin, scale, snap) for j in range(w)]
+    hi = [_down(o.latest_start[j] - o.origin, scale, snap) for j in range(w)]
     dur = [_up(o.duration[j], scale) for j in range(w)]
     starts = [model.NewIntVar(lo[j], max(lo[j], hi[j]), f"s_{k}_{j}") for j in range(w)]
     arcs = {(0, 0): model.NewBoolVar(f"empty_{k}")}

@@ -13,10 +13,13 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .numerics import MAX_ABS_TIME, TIME_TOL
 
 FORMAT = "jaxsat.instance.v1"
 
@@ -64,6 +67,12 @@ class Orbit:
     def num_windows(self) -> int:
         return int(self.task.shape[0])
 
+    @cached_property
+    def origin(self) -> float:
+        """The orbit's time origin (its earliest window start; 0 without windows): every time
+        comparison subtracts it first (see numerics.py)."""
+        return float(self.start.min()) if self.num_windows else 0.0
+
 
 @dataclass(frozen=True)
 class Instance:
@@ -108,11 +117,21 @@ class _Reader:
     def number(self, value: Any, path: str, minimum: float | None = None) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(path, f"expected a number, got {_kind(value)}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer with hundreds of digits
+            x = math.inf
         if not math.isfinite(x):
             self.fail(path, f"must be finite, got {value!r}")
         if minimum is not None and x < minimum:
             self.fail(path, f"must be >= {minimum:g}, got {value!r}")
+        return x
+
+    def time(self, value: Any, path: str) -> float:
+        """A time in seconds, small enough that float64 resolves TIME_TOL at it."""
+        x = self.number(value, path)
+        if abs(x) > MAX_ABS_TIME:
+            self.fail(path, f"time {value!r} is beyond ±{MAX_ABS_TIME:.0f} s, where float64 no longer resolves {TIME_TOL:g} s")
         return x
 
     def integer(self, value: Any, path: str) -> int:
@@ -174,6 +193,10 @@ def parse_instance(data: Any, file: str = "<memory>") -> Instance:
     for i, w in enumerate(profit):
         if w <= 0:
             r.fail(f"$.profit[{i}]", f"must be > 0, got {w:g}")
+    with np.errstate(over="ignore"):
+        total_profit = float(profit.sum())
+    if not math.isfinite(total_profit):
+        r.fail("$.profit", "the total profit is not a finite float64 number")
     n = len(profit)
 
     orbit_list = r.array(top["orbits"], "$.orbits")
@@ -200,8 +223,8 @@ def _parse_orbit(r: _Reader, value: Any, path: str, n: int) -> Orbit:
         if i in seen:
             r.fail(f"{wp}.task", f"task {i} already has window {seen[i]} in this orbit (at most one per orbit)")
         seen[i] = j
-        ws = r.number(w["start"], f"{wp}.start")
-        we = r.number(w["end"], f"{wp}.end")
+        ws = r.time(w["start"], f"{wp}.start")
+        we = r.time(w["end"], f"{wp}.end")
         if ws > we:
             r.fail(f"{wp}.end", f"end {we:g} is before start {ws:g}")
         prob = r.number(w["p"], f"{wp}.p", minimum=0.0)
@@ -209,13 +232,22 @@ def _parse_orbit(r: _Reader, value: Any, path: str, n: int) -> Orbit:
             r.fail(f"{wp}.p", f"must be <= 1, got {prob:g}")
         if "duration" in w:
             d = r.number(w["duration"], f"{wp}.duration", minimum=0.0)
-            if d > (we - ws) + 1e-9 * max(1.0, abs(we)):  # slack for decimal rounding of the bounds
+            if d > (we - ws) + TIME_TOL:  # the checker's slack for decimal rounding of the bounds
                 r.fail(f"{wp}.duration", f"{d:g} does not fit in the window [{ws:g}, {we:g}]")
             # max(): `we - d` can round below `ws` when d == we - ws.
             ls = max(ws, we - d)
         else:
             d, ls = we - ws, ws
         task[j], start[j], end[j], duration[j], latest[j], p[j] = i, ws, we, d, ls, prob
+    setup_time = r.matrix(o["setup_time"], f"{path}.setup_time", size)
+    slew_energy = r.matrix(o["slew_energy"], f"{path}.slew_energy", size)
+    with np.errstate(over="ignore"):
+        seconds = float(duration.sum())
+        most_slew = float(slew_energy.max(initial=0.0)) * size
+        totals = {"memory_rate": budgets["memory_rate"] * seconds, "energy_rate": budgets["energy_rate"] * seconds + most_slew}
+    for key, total in totals.items():
+        if not math.isfinite(total):
+            r.fail(f"{path}.{key}", "the orbit's total need is not a finite float64 number")
     return Orbit(
         task=task,
         start=start,
@@ -223,8 +255,8 @@ def _parse_orbit(r: _Reader, value: Any, path: str, n: int) -> Orbit:
         duration=duration,
         latest_start=latest,
         p=p,
-        setup_time=r.matrix(o["setup_time"], f"{path}.setup_time", size),
-        slew_energy=r.matrix(o["slew_energy"], f"{path}.slew_energy", size),
+        setup_time=setup_time,
+        slew_energy=slew_energy,
         **budgets,
     )
 

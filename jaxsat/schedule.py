@@ -12,8 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .check import SCHEDULE_FORMAT, CheckReport, check_schedule, tolerance
+from .check import SCHEDULE_FORMAT, CheckReport, check_schedule
 from .instance import Instance, Orbit
+from .numerics import TIME_TOL, budget_tolerance
 
 
 @dataclass
@@ -46,31 +47,32 @@ def realize_orbit(orbit: Orbit, seq: list[int]) -> tuple[list[tuple[int, float]]
     """Replay one orbit's window sequence at earliest starts in float64.
 
     Returns (kept (window, start) pairs, number dropped, memory used, energy used); an observation
-    that does not fit (time window, repeat, memory, energy, within the checker's tolerance) is
+    that does not fit (time window, repeat, memory, energy, with the checker's arithmetic) is
     dropped and the replay goes on from the last kept one.
     """
     kept: list[tuple[int, float]] = []
     mem = energy = 0.0
+    origin = orbit.origin  # times are compared orbit-local, with an absolute tolerance (numerics.py)
     ready, last = -np.inf, None
     for j in seq:
         setup = orbit.setup_time[last, j] if last is not None else 0.0
         slew = orbit.slew_energy[last, j] if last is not None else 0.0
-        earliest = max(orbit.start[j], ready + setup)
-        start = float(min(earliest, orbit.latest_start[j]))  # within tolerance of latest: clamp onto it
+        latest = orbit.latest_start[j] - origin
+        earliest = max(orbit.start[j] - origin, ready + setup)
         d = orbit.duration[j]
-        # The checker's tolerance: decimal bounds like [294.1, 305.7] vs a budget of 11.6.
         fits = (
-            earliest <= orbit.latest_start[j] + tolerance(orbit.latest_start[j])
+            earliest <= latest + TIME_TOL
             and all(j != i for i, _ in kept)
-            and mem + orbit.memory_rate * d <= orbit.memory_capacity + tolerance(orbit.memory_capacity)
-            and energy + orbit.energy_rate * d + slew <= orbit.energy_capacity + tolerance(orbit.energy_capacity)
+            and mem + orbit.memory_rate * d <= orbit.memory_capacity + budget_tolerance(orbit.memory_capacity)
+            and energy + orbit.energy_rate * d + slew <= orbit.energy_capacity + budget_tolerance(orbit.energy_capacity)
         )
         if not fits:
             continue
-        kept.append((j, start))
+        local = float(min(earliest, latest))  # within tolerance of latest: clamp onto it
+        kept.append((j, origin + local))
         mem += orbit.memory_rate * d
         energy += orbit.energy_rate * d + slew
-        ready, last = start + d, j
+        ready, last = local + d, j
     return kept, len(seq) - len(kept), mem, energy
 
 

@@ -45,6 +45,7 @@ class SearchConfig:
     batch_rollouts: int = 512  # random rollouts per expansion (B)
     kernel: str = "fast"  # rollout implementation: "fast" or the plain "reference" (same results)
     rollout_policy: str = "density"  # "uniform" (the paper's) or "density" (see rollout.py)
+    commit_every: int = 0  # progressive commitment: re-root after this many simulations; 0 = one tree (the paper's)
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -55,6 +56,8 @@ class SearchConfig:
             raise ValueError(f"rollout_policy must be one of {POLICIES}, got {self.rollout_policy!r}")
         if self.simulations < 1 or self.batch_rollouts < 1:
             raise ValueError("simulations and batch_rollouts must be >= 1")
+        if self.commit_every < 0:
+            raise ValueError(f"commit_every must be >= 0, got {self.commit_every!r}")
         if not self.c >= 0:
             raise ValueError(f"c must be >= 0, got {self.c!r}")
 
@@ -69,6 +72,7 @@ class SearchOutput:
     incumbent_value: chex.Array  # [] float32
     nodes: chex.Array  # [] int32, nodes in the tree (root included)
     max_depth: chex.Array  # [] int32, deepest node
+    finished: chex.Array  # [] bool, no further simulation can change the result (committed to the end, or solved)
 
 
 def _child_scores(tree: Tree, node: chex.Array, config: SearchConfig, c: chex.Array) -> tuple[chex.Array, chex.Array]:
@@ -110,7 +114,7 @@ def select(tree: Tree, key: chex.PRNGKey, config: SearchConfig, c: chex.Array):
         stop = expand | tree.state.done[next_node]
         return next_node, action, expand, stop
 
-    root = jnp.int32(0)
+    root = tree.root
     if config.variant == "rollout":  # no tree: every simulation evaluates the root again
         return root, jnp.int32(0), jnp.bool_(False)
     # A solved root (max variant) means the tree holds every schedule: nothing left to expand, and
@@ -136,11 +140,32 @@ def simulate(problem: Problem, key: chex.PRNGKey, config: SearchConfig, c: chex.
     lane_keys = jax.random.split(rollout_key, config.batch_rollouts)
     values = ROLLOUT_KERNELS[config.kernel](problem, node_state(tree, leaf), lane_keys, config.rollout_policy)
     best = jnp.argmax(values)
-    return backup(tree, leaf, config.batch_rollouts, jnp.sum(values), values[best], lane_keys[best])
+    tree = backup(tree, leaf, config.batch_rollouts, jnp.sum(values), values[best], lane_keys[best])
+    if config.commit_every and config.variant != "rollout":
+        tree = commit(tree, config, due=(sim + 1) % config.commit_every == 0)
+    return tree
+
+
+def commit(tree: Tree, config: SearchConfig, due: chex.Array) -> Tree:
+    """Progressive commitment: move the root to its best child (max: highest W; avg: most visits),
+    keeping that child's subtree, when `due`, when the root is solved (max: its W is exact) or when
+    the root's only legal action is expanded (a forced move teaches the search nothing). Repeated
+    until the episode ends, the tree decides the whole schedule, not just its first actions; node 0
+    keeps the incumbent, so the returned value never drops."""
+    root = tree.root
+    children = tree.children[root]
+    expanded = children >= 0
+    stat = tree.visits[children].astype(jnp.float32) if config.variant == "avg" else tree.value_max[children]
+    best = children[jnp.argmax(jnp.where(expanded, stat, -jnp.inf))]
+    forced = jnp.sum(tree.legal[root]) == 1
+    solved = tree.solved[root] if config.variant == "max" else False
+    move = (due | forced | solved) & jnp.any(expanded) & ~tree.state.done[root]
+    return tree.replace(root=jnp.where(move, best, root))
 
 
 def final_node(tree: Tree, config: SearchConfig) -> chex.Array:
-    """Follow most visits (avg) or highest best-value W (max) while the tree goes on.
+    """From the root (node 0, or the committed node: the path above it is already decided), follow
+    most visits (avg) or highest best-value W (max) while the tree goes on.
 
     For max the tree "ends" where no child holds the node's own W: that best rollout left the tree
     at this node, so descending further would trade it for a worse one.
@@ -162,7 +187,7 @@ def final_node(tree: Tree, config: SearchConfig) -> chex.Array:
         children, rank = ranks(node)
         return children[jnp.argmax(rank)]
 
-    return jax.lax.while_loop(goes_on, body, jnp.int32(0))
+    return jax.lax.while_loop(goes_on, body, tree.root)
 
 
 def complete(problem: Problem, tree: Tree, node: chex.Array, config: SearchConfig) -> chex.Array:
@@ -200,6 +225,7 @@ def summarize(problem: Problem, tree: Tree, config: SearchConfig) -> SearchOutpu
         incumbent_value=tree.value_max[0],
         nodes=1 + jnp.sum(tree.children >= 0, dtype=jnp.int32),
         max_depth=jnp.max(jnp.where(tree.visits > 0, tree.depth, 0)),
+        finished=tree.state.done[tree.root] | (tree.solved[tree.root] if config.variant == "max" else False),
     )
 
 

@@ -1,7 +1,8 @@
 """The search tree: preallocated arrays in one frozen dataclass (mctx style).
 
-Node 0 is the root; simulation s writes node s + 1, so a search of S simulations needs S + 1 nodes
-and no dynamic allocation. Both statistics the two MCTS variants need are kept for every node
+Node 0 is the episode's start; simulation s writes node s + 1, so a search of S simulations needs
+S + 1 nodes and no dynamic allocation. Selection starts at `root`: node 0, or, with progressive
+commitment (search.commit), the node the search has committed to, keeping its subtree in place. Both statistics the two MCTS variants need are kept for every node
 (they cost one add and one max per backed-up node), so the variant only changes selection and the
 final path. Each node also remembers the best rollout seen below it as (leaf node, rollout key),
 which is enough to replay that rollout exactly.
@@ -35,6 +36,7 @@ class Tree:
     best_leaf: chex.Array  # [T] int32, node where the best rollout below this node started
     best_key: chex.Array  # [T, 2] uint32, that rollout's PRNG key
     state: env.State  # every field with a leading [T]: the env state at each node
+    root: chex.Array  # [] int32, where selection starts: 0, or the last committed node (search.commit)
 
 
 def init_tree(problem: Problem, capacity: int, end_when_stuck: bool = False) -> Tree:
@@ -55,6 +57,7 @@ def init_tree(problem: Problem, capacity: int, end_when_stuck: bool = False) -> 
         best_leaf=jnp.zeros(capacity, jnp.int32),
         best_key=jnp.zeros((capacity, 2), jnp.uint32),
         state=states,
+        root=jnp.int32(0),
     )
 
 
@@ -79,11 +82,14 @@ def add_child(
 
 
 def backup(tree: Tree, leaf: chex.Array, count: int, total: chex.Array, best: chex.Array, best_key: chex.Array) -> Tree:
-    """Add `count` visits and `total` value to `leaf` and its ancestors; raise their max to `best`;
-    mark ancestors solved once every legal child is.
+    """Add `count` visits and `total` value to `leaf` and its ancestors up to `tree.root`; raise
+    their max to `best`; mark ancestors solved once every legal child is. Node 0 keeps the best
+    rollout of the whole run (the incumbent) even after the root has moved below it.
 
-    O(depth) in-place updates along the parent chain (stock mctx rewrites the whole tree per step).
+    O(depth below the root) in-place updates along the parent chain (stock mctx rewrites the whole
+    tree per step); nodes above a committed root are never selected from again, so they are skipped.
     """
+    stop = tree.parent[tree.root]  # NO_NODE while the root is node 0
 
     def body(carry):
         node, t = carry
@@ -100,8 +106,13 @@ def backup(tree: Tree, leaf: chex.Array, count: int, total: chex.Array, best: ch
         )
         return t.parent[node], t
 
-    _, tree = jax.lax.while_loop(lambda c: c[0] != NO_NODE, body, (leaf, tree))
-    return tree
+    _, tree = jax.lax.while_loop(lambda c: c[0] != stop, body, (leaf, tree))
+    better = best > tree.value_max[0]  # a no-op when the loop reached node 0 itself
+    return tree.replace(
+        value_max=tree.value_max.at[0].max(best),
+        best_leaf=tree.best_leaf.at[0].set(jnp.where(better, leaf, tree.best_leaf[0])),
+        best_key=tree.best_key.at[0].set(jnp.where(better, best_key, tree.best_key[0])),
+    )
 
 
 def path_actions(tree: Tree, node: chex.Array, length: int) -> chex.Array:

@@ -61,6 +61,14 @@ BAD = [
     ("slew negative", lambda d: d["orbits"][0]["slew_energy"][0].__setitem__(2, -1), "$.orbits[0].slew_energy[0][2]"),
     ("boolean number", lambda d: _win(d, 0, 0).update(end=True), "$.orbits[0].windows[0].end"),
     ("window not object", lambda d: d["orbits"][0]["windows"].__setitem__(0, [0, 10, 20]), "$.orbits[0].windows[0]"),
+    # Epoch-second times: 26.5 s does not fit a 25 s window, whatever the timestamp's magnitude.
+    ("duration too long at epoch", lambda d: _win(d, 0, 2).update(start=1.7e9, end=1.7e9 + 25, duration=26.5),
+     "$.orbits[0].windows[2].duration"),
+    ("time beyond float64 resolution", lambda d: _win(d, 0, 2).update(start=1e300, end=1e300, duration=5),
+     "$.orbits[0].windows[2].start"),
+    ("total profit overflows", lambda d: d.update(profit=[1e308, 1e308, 1e308]), "$.profit"),
+    ("integer with 400 digits", lambda d: d["orbits"][0].update(memory_capacity=10**400), "$.orbits[0].memory_capacity"),
+    ("energy need overflows", lambda d: d["orbits"][0].update(energy_rate=1e307), "$.orbits[0].energy_rate"),
 ]
 
 

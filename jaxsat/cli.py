@@ -32,10 +32,27 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--config", type=Path, help="TOML file with a [solve] table (see configs/)")
     solve.add_argument("--variant", choices=("avg", "max", "rollout"), help="rollout: best random rollout, no tree")
     solve.add_argument("--c", type=float, help="UCT exploration coefficient")
-    solve.add_argument("--simulations", type=_positive_int, help="tree expansions per instance")
-    solve.add_argument("--batch-rollouts", type=_positive_int, dest="batch_rollouts", help="rollouts per expansion")
-    solve.add_argument("--rollout-policy", dest="rollout_policy", choices=("uniform", "density"),
+    solve.add_argument("--simulations", type=int, help="tree expansions per instance")
+    solve.add_argument("--batch-rollouts", type=int, dest="batch_rollouts", help="rollouts per expansion")
+    solve.add_argument("--rollout-policy", dest="rollout_policy", choices=("uniform", "density", "budget"),
                        help="uniform: the paper's; density (default): see jaxsat/rollout.py")
+    solve.add_argument("--commit-every", type=int, dest="commit_every",
+                       help="progressive commitment: re-root the main tree after this many simulations (0: one tree)")
+    solve.add_argument("--warm-start", dest="warm_start", choices=("greedy", "none"),
+                       help="greedy (default): the greedy schedule is a candidate and may start the ascent")
+    solve.add_argument("--improve", choices=("orbits", "none"),
+                       help="orbits (default): orbit-by-orbit ascent after the search (jaxsat/improve/)")
+    solve.add_argument("--improve-simulations", type=int, dest="improve_simulations",
+                       help="simulations of each one-orbit search in the ascent (its tree capacity)")
+    solve.add_argument("--improve-batch-rollouts", type=int, dest="improve_batch_rollouts",
+                       help="rollouts per expansion in the one-orbit searches")
+    solve.add_argument("--improve-sweeps", type=int, dest="improve_sweeps",
+                       help="most ascent sweeps without --time-limit (with it: until the time is spent)")
+    solve.add_argument("--time-limit", type=float, dest="time_limit", metavar="SECONDS",
+                       help="search time for the whole call (all files, all stages; compile excluded): "
+                            "the search runs in chunks and the best checked schedule so far is kept; "
+                            "--simulations is then the main tree's capacity")
+    solve.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     solve.add_argument("--seed", type=int)
     solve.add_argument("--normalize", action="store_true", default=None, help="report value / total profit")
     solve.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
@@ -111,7 +128,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def resolve_settings(args) -> dict:
-    from .config import DEFAULTS, load_config
+    """Built-in defaults < --config FILE < flags; every flag is validated like a config key."""
+    from .config import DEFAULTS, load_config, validate_setting
 
     settings = dict(DEFAULTS)
     if args.config is not None:
@@ -119,8 +137,36 @@ def resolve_settings(args) -> dict:
     for key in DEFAULTS:
         value = getattr(args, key, None)
         if value is not None:
-            settings[key] = value
+            flag = "--" + key.replace("_", "-")
+            settings[key] = validate_setting(key, value, lambda msg, f=flag: InstanceError(f"jaxsat {args.command}", f, msg))
     return settings
+
+
+class Progress:
+    """One self-overwriting status line on stderr for runs longer than about 2 s; silent when
+    stderr is not a terminal or with --quiet."""
+
+    def __init__(self, enabled: bool, after: float = 2.0):
+        import time
+
+        self.enabled, self.after, self.clock, self.start, self.shown = enabled, after, time.perf_counter, time.perf_counter(), False
+
+    def __call__(self, **k) -> None:
+        if not self.enabled or self.clock() - self.start < self.after:
+            return
+        if "sweep" in k:
+            line = f"ascent: sweep {k['sweep']}, {k['instances']} instance(s) improving, mean value {k['best']:.3f}, {k['elapsed']:.1f} s"
+        else:
+            rate = k["rollouts"] / max(k["elapsed"], 1e-9)
+            limit = f"/{k['limit']:.1f}" if k.get("limit") is not None else ""
+            line = (f"search: bucket {k['bucket']}/{k['buckets']}, {k['instances']} instance(s), {k['simulations']} simulations, "
+                    f"mean best {k['best']:.3f}, {rate / 1e3:.0f}k rollouts/s, {k['elapsed']:.1f}{limit} s")
+        print(f"\r\033[K{line}", end="", file=sys.stderr, flush=True)
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            print(file=sys.stderr)
 
 
 def load_all(files: list[Path], out: Path):
@@ -155,24 +201,31 @@ def write_results(results, out: Path, normalize: bool, extra_solver: dict) -> No
 def cmd_solve(args) -> int:
     settings = resolve_settings(args)
     instances = load_all(args.files, args.out)
+    search_config(settings)  # a bad combination is refused before anything runs
 
-    from .search import SearchConfig
-    from .solve import Solver
+    from .pipeline import solve_instances
 
-    config = SearchConfig(
-        variant=settings["variant"],
-        c=settings["c"],
-        simulations=settings["simulations"],
-        batch_rollouts=settings["batch_rollouts"],
-        rollout_policy=settings["rollout_policy"],
-    )
-    results = Solver(config, seed=settings["seed"]).solve(instances)
+    progress = Progress(enabled=not args.quiet and sys.stderr.isatty())
+    try:
+        results = solve_instances(instances, settings, progress)
+    finally:
+        progress.close()
     write_results(results, args.out, settings["normalize"], {**settings, "config_file": str(args.config) if args.config else None})
     compile_s = sum({r.bucket: r.compile_seconds for r in results}.values())
     total = sum(r.seconds for r in results)
+    limit = f" of {settings['time_limit']:g} s allowed" if settings["time_limit"] is not None else ""
     print(f"\n{len(results)} schedules checked and written to {args.out}/ "
-          f"(search {total:.2f} s, compile {compile_s:.2f} s)")
+          f"(search {total:.2f} s{limit}, compile {compile_s:.2f} s)")
     return 0
+
+
+def search_config(settings: dict):
+    from .config import search_config as build
+
+    try:
+        return build(settings)
+    except ValueError as e:
+        raise InstanceError("jaxsat solve", "settings", str(e)) from None
 
 
 def cmd_check(args) -> int:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from .instance import InstanceError
 from .rollout import POLICIES
-from .search import VARIANTS
+from .search import VARIANTS, SearchConfig
 
 DEFAULTS: dict = {
     "variant": "max",
@@ -19,9 +19,19 @@ DEFAULTS: dict = {
     "simulations": 256,
     "batch_rollouts": 512,
     "rollout_policy": "density",
+    "commit_every": 0,
+    "warm_start": "greedy",
+    "improve": "orbits",
+    "improve_simulations": 512,
+    "improve_batch_rollouts": 128,
+    "improve_sweeps": 8,
+    "time_limit": None,
     "seed": 0,
     "normalize": False,
 }
+
+WARM_STARTS = ("greedy", "none")
+IMPROVERS = ("orbits", "none")
 
 _TYPES = {
     "variant": str,
@@ -29,9 +39,19 @@ _TYPES = {
     "simulations": int,
     "batch_rollouts": int,
     "rollout_policy": str,
+    "commit_every": int,
+    "warm_start": str,
+    "improve": str,
+    "improve_simulations": int,
+    "improve_batch_rollouts": int,
+    "improve_sweeps": int,
+    "time_limit": (int, float),
     "seed": int,
     "normalize": bool,
 }
+
+_CHOICES = {"variant": VARIANTS, "rollout_policy": POLICIES, "warm_start": WARM_STARTS, "improve": IMPROVERS}
+_AT_LEAST_ONE = ("simulations", "batch_rollouts", "improve_simulations", "improve_batch_rollouts")
 
 
 class ConfigError(InstanceError):
@@ -69,12 +89,28 @@ def validate_setting(key: str, value, error):
     want = _TYPES[key]
     if isinstance(value, bool) and want is not bool or not isinstance(value, want):
         raise error(f"expected {want.__name__ if isinstance(want, type) else 'a number'}, got {value!r}")
-    if key == "variant" and value not in VARIANTS:
-        raise error(f"must be one of {', '.join(VARIANTS)}, got {value!r}")
-    if key == "rollout_policy" and value not in POLICIES:
-        raise error(f"must be one of {', '.join(POLICIES)}, got {value!r}")
-    if key in ("simulations", "batch_rollouts") and value < 1:
+    if key in _CHOICES and value not in _CHOICES[key]:
+        raise error(f"must be one of {', '.join(_CHOICES[key])}, got {value!r}")
+    if key in _AT_LEAST_ONE and value < 1:
         raise error(f"must be >= 1, got {value}")
+    if key in ("commit_every", "improve_sweeps") and value < 0:
+        raise error(f"must be >= 0, got {value}")
     if key == "c" and not 0 <= value < float("inf"):
         raise error(f"must be a finite number >= 0, got {value}")
-    return float(value) if key == "c" else value
+    if key == "time_limit" and not 0 < value < float("inf"):
+        raise error(f"must be a finite number of seconds > 0, got {value}")
+    if key == "seed" and not 0 <= value < 2**32:
+        raise error(f"must be an integer in 0..2^32-1, got {value}")
+    return float(value) if key in ("c", "time_limit") else value
+
+
+def search_config(settings: dict):
+    """The main search's `SearchConfig` from resolved settings."""
+    return SearchConfig(
+        variant=settings["variant"],
+        c=settings["c"],
+        simulations=settings["simulations"],
+        batch_rollouts=settings["batch_rollouts"],
+        rollout_policy=settings["rollout_policy"],
+        commit_every=settings["commit_every"],
+    )

@@ -49,6 +49,12 @@ def _best_insertion(orbit: Orbit, seq: list[int], energy_now: float, j: int):
 
 def greedy_windows(inst: Instance) -> list[list[int]]:
     """Window sequences per orbit chosen by greedy insertion."""
+    return greedy_until(inst, None)[0]
+
+
+def greedy_until(inst: Instance, deadline: float | None) -> tuple[list[list[int]], bool]:
+    """(window sequences, complete): greedy insertion that stops inserting at `deadline` (a
+    `time.perf_counter()` value; None: never). A stopped schedule is feasible, only shorter."""
     seqs: list[list[int]] = [[] for _ in inst.orbits]
     energy_used = [0.0] * inst.num_orbits
     fail = np.ones(inst.num_tasks)
@@ -62,7 +68,7 @@ def greedy_windows(inst: Instance) -> list[list[int]]:
     for k in range(inst.num_orbits):
         options.append({})
         refresh(k)
-    while True:
+    while deadline is None or time.perf_counter() < deadline:
         best = None
         for k, opts in enumerate(options):
             o = inst.orbits[k]
@@ -74,12 +80,13 @@ def greedy_windows(inst: Instance) -> list[list[int]]:
                 if best is None or score > best[0]:
                     best = (score, k, j, pos)
         if best is None:
-            return seqs
+            return seqs, True
         _, k, j, pos = best
         seqs[k].insert(pos, j)
         fail[inst.orbits[k].task[j]] *= 1.0 - inst.orbits[k].p[j]
         energy_used[k] = _fits(inst.orbits[k], seqs[k])[2]
         refresh(k)
+    return seqs, False
 
 
 def solve_greedy(inst: Instance):

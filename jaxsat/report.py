@@ -10,7 +10,8 @@ import tempfile
 from pathlib import Path
 from typing import Sequence
 
-SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "seconds", "feasible", "winner")
+SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "simulations", "seconds", "feasible", "winner")
+_REQUIRED_COLUMNS = ("instance", "variant", "value", "rollouts", "seconds", "feasible", "winner")  # older files lack simulations
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -42,6 +43,7 @@ def summary_rows(results, normalize: bool = False) -> list[dict]:
                 "variant": r.document["solver"]["variant"],
                 "value": f"{value:.6f}",
                 "rollouts": r.rollouts,
+                "simulations": r.simulations,
                 "seconds": f"{r.seconds:.4f}",
                 "feasible": r.report.feasible,
                 "winner": r.winner,
@@ -84,8 +86,8 @@ def summarize_folders(folders: Sequence[Path]) -> list[dict]:
                 records = list(csv.DictReader(f))
         except OSError as e:
             raise InstanceError(str(path), "$", f"cannot read: {e.strerror or e}") from None
-        if not records or set(SUMMARY_COLUMNS) - set(records[0]):
-            raise InstanceError(str(path), "$", f"not a jaxsat summary (columns {', '.join(SUMMARY_COLUMNS)})")
+        if not records or set(_REQUIRED_COLUMNS) - set(records[0]):
+            raise InstanceError(str(path), "$", f"not a jaxsat summary (columns {', '.join(_REQUIRED_COLUMNS)})")
         values = [float(r["value"]) for r in records]
         seconds = [float(r["seconds"]) for r in records]
         rows.append(

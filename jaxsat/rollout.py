@@ -60,7 +60,7 @@ def action_scores(seed: chex.Array, t: chex.Array, num_actions: int) -> chex.Arr
     return (h & ~jnp.uint32(_INDEX_BITS)) | actions
 
 
-POLICIES = ("uniform", "density")
+POLICIES = ("uniform", "density", "budget")
 
 
 def choose(legal: chex.Array, scores: chex.Array) -> chex.Array:
@@ -74,6 +74,33 @@ def density(profit: chex.Array, fail: chex.Array, p: chex.Array, finish: chex.Ar
 
     Both kernels call this with the same operands, so they round the same way."""
     return profit * fail * p / jnp.maximum(finish - now, 1e-3)
+
+
+def orbit_horizon(problem: Problem) -> chex.Array:
+    """[M] float32: when each orbit's last window closes (latest start + duration), orbit-local."""
+    valid = problem.latest > -jnp.inf
+    return jnp.max(jnp.where(valid, problem.latest + problem.duration, 0.0), axis=-1)
+
+
+def window_priority(policy: str, problem: Problem, k, fail, finish, now, memory, energy, slew) -> chex.Array:
+    """Priority of each window of orbit k ([..., W]) under a greedy policy.
+
+    density: w·fail·p / (finish − now), expected profit per second of orbit time;
+    budget: w·fail·p / (share of the orbit's remaining time + of its remaining memory + of its
+    remaining energy that the window uses), the greedy's ratio with time as a third budget.
+    `fail` is per window ([..., W]); `now`, `memory`, `energy` per lane ([..., 1] or []). Both
+    kernels call this with the same operands, so they round the same way."""
+    task = problem.task[k]
+    gain = problem.profit[task] * fail * problem.p[k]
+    if policy == "density":
+        return density(problem.profit[task], fail, problem.p[k], finish, now)
+    def per_lane(x):  # an orbit's scalar for this lane: [] -> [1], [B] -> [B, 1]
+        return jnp.expand_dims(x[k], -1)
+
+    time_share = (finish - now) / jnp.maximum(per_lane(orbit_horizon(problem)) - now, 1e-3)
+    memory_share = problem.memory_need[k] / jnp.maximum(per_lane(problem.memory_capacity) - memory, 1e-6)
+    energy_share = (problem.energy_need[k] + slew) / jnp.maximum(per_lane(problem.energy_capacity) - energy, 1e-6)
+    return gain / jnp.maximum(time_share + memory_share + energy_share, 1e-6)
 
 
 def choose_by_policy(policy: str, legal: chex.Array, scores: chex.Array, priority: chex.Array | None) -> chex.Array:
@@ -113,11 +140,12 @@ def rollout(
         t, s, buf = carry
         legal, finish = env.window_fits_and_end(problem, s, end_when_stuck(policy))
         priority = None
-        if policy == "density":
+        if policy != "uniform":
             k = jnp.minimum(s.orbit, problem.task.shape[0] - 1)
-            task = problem.task[k]
             now = jnp.where(s.last >= 0, s.time, 0.0)
-            priority = density(problem.profit[task], s.fail[task], problem.p[k], finish, now)
+            slew = jnp.where(s.last >= 0, problem.slew[k, jnp.maximum(s.last, 0)], 0.0)
+            fail = s.fail[problem.task[k]]
+            priority = window_priority(policy, problem, k, fail, finish, now, s.memory, s.energy, slew)
         a = choose_by_policy(policy, legal, action_scores(seed, t, a_count), priority)
         if record:
             buf = buf.at[offset + t].set(a, mode="drop")
@@ -168,11 +196,12 @@ def batch_rollout_values(problem: Problem, state: env.State, keys: chex.PRNGKey,
         end = ~jnp.any(fits, axis=1, keepdims=True) if end_when_stuck(policy) else jnp.ones((b, 1), bool)
         legal = jnp.concatenate([fits, end], axis=1)
         priority = None
-        if policy == "density":
-            task = problem.task[k]
+        if policy != "uniform":
             now = jnp.where(s.last >= 0, s.time, 0.0)[:, None]
-            fail = jnp.take_along_axis(s.fail, task, axis=1)
-            priority = density(problem.profit[task], fail, problem.p[k], begin + problem.duration[k], now)
+            fail = jnp.take_along_axis(s.fail, problem.task[k], axis=1)
+            priority = window_priority(
+                policy, problem, k, fail, begin + problem.duration[k], now, s.memory[:, None], s.energy[:, None], slew
+            )
         a = choose_by_policy(policy, legal, action_scores(seeds, t, w + 1), priority)
 
         live = ~s.done

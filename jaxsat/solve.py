@@ -42,6 +42,7 @@ class SolveResult:
     seconds: float  # this instance's share of its batch's search time
     compile_seconds: float  # compile time of its bucket (0 when reused)
     bucket: tuple[int, int, int]
+    simulations: int = 0  # simulations its search ran (with a time limit: as many as fitted)
 
 
 # Compiled searches, one per (config less c, batch and bucket shape), shared by every Solver in
@@ -89,6 +90,13 @@ class Solver:
     config: SearchConfig
     seed: int = 0
 
+    # With `shape`, every instance is padded to that one bucket (M, W, N) instead of its own, so
+    # callers that solve changing sets of similar instances (improve.orbit_ascent) compile once.
+    shape: tuple[int, int, int] | None = None
+
+    def _groups(self, instances: Sequence[Instance]) -> dict:
+        return {self.shape: list(range(len(instances)))} if self.shape else group_by_bucket(instances)
+
     def solve(self, instances: Sequence[Instance]) -> list[SolveResult]:
         """Solve every instance with `config.simulations` simulations; results in input order."""
         return self.solve_anytime(instances, [self.config.simulations])[self.config.simulations]
@@ -102,7 +110,7 @@ class Solver:
             raise ValueError(f"budgets must lie in 1..{self.config.simulations}, got {budgets}")
         results: dict[int, list] = {b: [None] * len(instances) for b in budgets}
         c = jnp.float32(self.config.c)
-        for bucket, members in group_by_bucket(instances).items():
+        for bucket, members in self._groups(instances).items():
             problems = stack_problems([pad_instance(instances[i], bucket) for i in members])
             keys = jnp.stack([instance_key(self.seed, instances[i].name) for i in members])
             (new_trees, advance), compile_s = compiled_search(self.config, problems, keys)
@@ -119,7 +127,53 @@ class Solver:
                     results[budget][i] = self._finish(instances[i], one, bucket, len(members), seconds, compile_s, budget)
         return results
 
-    def _finish(self, inst: Instance, out, bucket, batch: int, seconds: float, compile_s: float, simulations: int) -> SolveResult:
+    def solve_timed(self, instances: Sequence[Instance], time_limit: float, progress=None) -> list[SolveResult]:
+        """Search until `time_limit` seconds of search time are spent over the whole call (compile
+        excluded), `config.simulations` (the tree's capacity) is reached, or no simulation can change
+        a result; results in input order. Each bucket gets a share of the time in proportion to
+        its instances. The compiled search runs in chunks and the clock is read between them; a
+        result equals a fixed-budget search with the simulations it reports (anytime)."""
+        results: list = [None] * len(instances)
+        c = jnp.float32(self.config.c)
+        groups = self._groups(instances)
+        spent, left = 0.0, len(instances)
+        for number, (bucket, members) in enumerate(groups.items(), 1):
+            problems = stack_problems([pad_instance(instances[i], bucket) for i in members])
+            keys = jnp.stack([instance_key(self.seed, instances[i].name) for i in members])
+            (new_trees, advance), compile_s = compiled_search(self.config, problems, keys)
+            share = max(0.0, time_limit - spent) * len(members) / left
+            t0 = time.perf_counter()
+            trees = new_trees(problems)
+            done, chunk = 0, 1
+            while True:
+                stop = min(self.config.simulations, done + chunk)
+                tc = time.perf_counter()
+                trees, out = jax.block_until_ready(advance(problems, keys, trees, jnp.int32(done), jnp.int32(stop), c))
+                now = time.perf_counter()
+                per_simulation = (now - tc) / (stop - done)
+                done = stop
+                if progress is not None:
+                    progress(bucket=number, buckets=len(groups), instances=len(members), simulations=done,
+                             best=float(np.mean(np.asarray(out.incumbent_value))), elapsed=spent + now - t0,
+                             limit=time_limit, rollouts=done * self.config.batch_rollouts * len(members))
+                remaining = t0 + share - now
+                if done >= self.config.simulations or remaining <= 0 or bool(np.all(np.asarray(out.finished))):
+                    break
+                # Chunks of at most ~0.25 s and never past the deadline: the limit is kept within a
+                # chunk's time, and reading the clock costs one host round trip per chunk.
+                chunk = int(max(1, min(0.25, remaining) / max(per_simulation, 1e-9)))
+            seconds = time.perf_counter() - t0
+            spent += seconds
+            left -= len(members)
+            out = jax.tree.map(np.asarray, out)
+            for row, i in enumerate(members):
+                one = jax.tree.map(lambda x: x[row], out)
+                results[i] = self._finish(instances[i], one, bucket, len(members), seconds / len(members), compile_s, done,
+                                          time_limit=time_limit)
+        return results
+
+    def _finish(self, inst: Instance, out, bucket, batch: int, seconds: float, compile_s: float, simulations: int,
+                time_limit: float | None = None) -> SolveResult:
         end_action = bucket[1]
         candidates = {}
         for name, actions in (("tree", out.tree_actions), ("incumbent", out.incumbent_actions)):
@@ -137,6 +191,9 @@ class Solver:
             "batch_rollouts": cfg.batch_rollouts,
             "kernel": cfg.kernel,
             "rollout_policy": cfg.rollout_policy,
+            "commit_every": cfg.commit_every,
+            "simulation_capacity": cfg.simulations,
+            "time_limit": time_limit,
             "rollouts": simulations * cfg.batch_rollouts,
             "seed": self.seed,
             "winner": winner,
@@ -151,4 +208,4 @@ class Solver:
             **runtime_info(),
         }
         document, report = checked_document(inst, plan, solver)
-        return SolveResult(inst, document, report, winner, solver["rollouts"], seconds, compile_s, bucket)
+        return SolveResult(inst, document, report, winner, solver["rollouts"], seconds, compile_s, bucket, simulations)

@@ -1,0 +1,14 @@
+"""Improvement passes over a whole schedule: each move is re-checked in float64 and kept only if it
+raises the expected value, so a pass never returns less than it was given.
+
+- `subproblem`: one orbit alone, with every task's profit discounted by the other orbits' chance of
+  seeing it (the orbit's exact share of the objective when the other orbits are fixed);
+- `orbit_ascent`: coordinate ascent over orbits: every orbit of every instance re-solved in one
+  batched, compiled MCTS call (or exactly, where the orbit's window sets can be enumerated), the
+  answers accepted one orbit at a time, repeated in sweeps.
+"""
+
+from .orbit_ascent import AscentResult, orbit_ascent
+from .subproblem import orbit_subproblem, orbit_share
+
+__all__ = ["AscentResult", "orbit_ascent", "orbit_subproblem", "orbit_share"]

@@ -1,0 +1,128 @@
+"""What `jaxsat solve` runs: warm start → batched MCTS → orbit ascent, every stage checked.
+
+1. warm start (`warm_start = "greedy"`): the greedy insertion schedule of each instance (NumPy);
+2. the main search (`solve.Solver`): the batched MCTS of `search.py` over all instances at once,
+   for `simulations` simulations or its share of `time_limit`;
+3. the better of the two, by the checker's value, is the start of the improvement pass
+   (`improve = "orbits"`, `improve/orbit_ascent.py`), which only ever keeps moves that raise it.
+The result carries the checker's value of the final schedule and, in its `solver` block, the value
+and seconds of every stage, so a reader sees what each one earned (docs/RESULTS.md, ablation).
+
+With `warm_start = "none"` and `improve = "none"` this is exactly the main search (the paper's
+configurations, configs/paper-*.toml). A time limit counts search time over the whole call (all
+files, all stages), compile time excluded.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Sequence
+
+from .config import search_config
+from .greedy import greedy_until
+from .improve import orbit_ascent
+from .instance import Instance
+from .schedule import checked_document, realize
+from .solve import SolveResult, Solver
+
+# With a time limit and the improvement pass on, the main search gets this share of the time (the
+# rest goes to the ascent, which gains more per second on every set measured: docs/RESULTS.md).
+MAIN_SEARCH_SHARE = 0.25
+# The greedy warm start may use at most this share of a time limit; where it needs more (15-300,
+# 15-500: minutes per instance) it stops early and its partial, feasible schedule is the candidate.
+WARM_START_SHARE = 0.3
+
+
+def solve_instances(instances: Sequence[Instance], settings: dict, progress=None) -> list[SolveResult]:
+    """Checked results in input order for resolved `settings` (config.DEFAULTS keys)."""
+    limit = settings["time_limit"]
+    solver = Solver(search_config(settings), seed=settings["seed"])
+    warm = settings["warm_start"] == "greedy"
+    improve = settings["improve"] == "orbits"
+    if not warm and not improve:
+        return solver.solve(instances) if limit is None else solver.solve_timed(instances, limit, progress)
+
+    t0 = time.perf_counter()
+    greedy, complete = [None] * len(instances), [None] * len(instances)
+    for i, inst in enumerate(instances if warm else []):
+        # With a limit, each instance's greedy may use its share of WARM_START_SHARE of it.
+        deadline = None if limit is None else time.perf_counter() + limit * WARM_START_SHARE / len(instances)
+        greedy[i], complete[i] = greedy_until(inst, deadline)
+    greedy_seconds = time.perf_counter() - t0
+    left = None if limit is None else max(0.0, limit - greedy_seconds)
+    if left is None:
+        searched = solver.solve(instances)
+    else:
+        searched = solver.solve_timed(instances, left * (MAIN_SEARCH_SHARE if improve else 1.0), progress)
+    starts, origins, greedy_values = [], [], []
+    for inst, g, r in zip(instances, greedy, searched):
+        tree_windows = [[obs["window"] for obs in seq] for seq in r.document["orbits"]]
+        g_value = checked_document(inst, realize(inst, g), {"name": "greedy"})[1].value if warm else None
+        greedy_values.append(g_value)
+        if warm and g_value > r.report.value:
+            starts.append([list(seq) for seq in g])
+            origins.append("greedy")
+        else:
+            starts.append(tree_windows)
+            origins.append(r.winner)
+
+    ascent = None
+    if improve:
+        spent = greedy_seconds + sum(r.seconds for r in searched)
+        ascent = orbit_ascent(
+            instances,
+            starts,
+            dataclasses.replace(
+                search_config(settings),
+                simulations=settings["improve_simulations"],
+                batch_rollouts=settings["improve_batch_rollouts"],
+                commit_every=0,
+            ),
+            seed=settings["seed"],
+            max_sweeps=settings["improve_sweeps"] if limit is None else 1_000_000,
+            time_limit=None if limit is None else max(0.0, limit - spent),
+            progress=progress,
+        )
+
+    results = []
+    for i, (inst, r) in enumerate(zip(instances, searched)):
+        windows, winner = starts[i], origins[i]
+        solver_block = dict(r.document["solver"])
+        solver_block["search_time_limit"] = solver_block["time_limit"]  # the main search's share
+        solver_block["time_limit"] = limit
+        seconds = r.seconds + greedy_seconds / len(instances)
+        if warm:
+            solver_block["warm_start"] = {"name": "greedy", "value": greedy_values[i], "complete": complete[i]}
+        solver_block["search_value"] = r.report.value
+        if ascent is not None:
+            a = ascent[i]
+            if a.value > a.start_value:
+                windows, winner = a.windows, "ascent"
+            seconds += a.seconds
+            solver_block["improve"] = {
+                "name": "orbits",
+                "start": origins[i],
+                "start_value": a.start_value,
+                "sweeps": a.sweeps,
+                "moves": a.moves,
+                "kicks": a.kicks,
+                "exact_orbits": a.exact_orbits,
+                "simulations": a.simulations,
+                "simulations_per_orbit": settings["improve_simulations"],
+                "batch_rollouts": settings["improve_batch_rollouts"],
+            }
+        plan = realize(inst, windows)
+        solver_block["winner"] = winner
+        solver_block["repaired"] = solver_block.get("repaired", 0) + plan.repaired
+        times = {**solver_block["times"], "seconds": seconds, "greedy_seconds": greedy_seconds / len(instances)}
+        if ascent is not None:
+            times["compile_seconds"] += ascent[i].compile_seconds
+            times["improve_seconds"] = ascent[i].seconds
+        solver_block["times"] = times
+        rollouts = r.rollouts + (ascent[i].simulations * settings["improve_batch_rollouts"] if ascent is not None else 0)
+        solver_block["rollouts_total"] = rollouts
+        document, report = checked_document(inst, plan, solver_block)
+        results.append(dataclasses.replace(r, document=document, report=report, winner=winner, seconds=seconds, rollouts=rollouts,
+                                           compile_seconds=times["compile_seconds"]))
+    return results

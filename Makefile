@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: solve test test-all bench-plots bench-9 experiment experiment-quick clean
+.PHONY: solve test test-all bench-plots bench-9 bench-time-limit experiment experiment-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -32,6 +32,10 @@ bench-plots: $(STAMP)
 ## The 9-orbit quality/time table of docs/BENCHMARKS.md.
 bench-9: $(STAMP)
 	scripts/bench-9-orbit.sh results/bench-9
+
+## Quality at a planner's time budget (docs/RESULTS.md): about 50 min on 2 cores.
+bench-time-limit: $(STAMP)
+	mkdir -p results && scripts/bench-time-limit.sh results/time-limit.jsonl | tee results/time-limit.md
 
 ## The paper's tables and figures (docs/RESULTS.md): about an hour on 2 cores (63 min measured); the quick one 2 min.
 experiment: $(STAMP)

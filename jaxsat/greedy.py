@@ -11,8 +11,11 @@ setup times and both budgets checked) that adds the least slew energy. Stop when
 feasible or gains nothing. A task's later windows are still candidates after it is observed (their
 gain shrinks by the failure product), which is how redundancy against clouds enters.
 
-Only the orbit that changed is re-evaluated after an insertion, so the cost per insertion is
-about (windows in that orbit) x (its sequence length)^2 plus a scan of the cached candidates.
+Only the orbit that changed is re-evaluated after an insertion, and that in array operations over
+every (window, position) pair at once (`best_insertions`), so an insertion costs about (windows in
+that orbit) x (its sequence length) element operations: 15-500 in 0.3 s where replaying every trial
+took 279 s (docs/BENCHMARKS.md). tests/reference.py keeps the plain version; the two agree window
+for window.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import time
 import numpy as np
 
 from .instance import Instance, Orbit
+from .numerics import TIME_TOL, budget_tolerance
 from .schedule import realize, realize_orbit
 
 
@@ -31,20 +35,54 @@ def _fits(orbit: Orbit, seq: list[int]) -> tuple[bool, float, float]:
     return dropped == 0, mem, energy
 
 
-def _best_insertion(orbit: Orbit, seq: list[int], energy_now: float, j: int):
-    """(position, cost) of the cheapest feasible insertion of window j into seq, or None."""
-    best = None
-    for pos in range(len(seq) + 1):
-        trial = seq[:pos] + [j] + seq[pos:]
-        ok, mem, energy = _fits(orbit, trial)
-        if ok and (best is None or energy < best[1]):
-            best = (pos, energy)
-    if best is None:
-        return None
-    pos, energy = best
-    cost = orbit.memory_rate * orbit.duration[j] / max(orbit.memory_capacity, 1e-12)
-    cost += (energy - energy_now) / max(orbit.energy_capacity, 1e-12)
-    return pos, cost
+def best_insertions(orbit: Orbit, seq: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """([W] position, [W] cost) of the cheapest feasible insertion of every window into `seq`
+    (cost inf where none fits, or the window is already in `seq`), all windows and positions at once.
+
+    `seq` is replayed once (`realize_orbit`: earliest starts, the checker's arithmetic); then each
+    gap between neighbours a and b is summarised by when a is done and by how late b may start
+    without pushing anything after it out of its window (its latest feasible start, a backward
+    pass). Window j fits between them iff it can start by its own latest start after a's setup and
+    b can still start by its latest feasible start after j's; the energy added is j's observation
+    plus slew[a][j] + slew[j][b] - slew[a][b]. This is the replay of every trial sequence that the
+    plain version ran, in O(W x L) array operations instead of O(W x L^2) Python steps."""
+    w, n_seq = orbit.num_windows, len(seq)
+    if w == 0:
+        return np.zeros(0, np.int64), np.zeros(0)
+    origin, dur = orbit.origin, orbit.duration
+    start, latest = orbit.start - origin, orbit.latest_start - origin
+    kept, _, mem_now, energy_now = realize_orbit(orbit, seq)
+    seq_arr = np.asarray(seq, dtype=np.int64)
+    local = np.array([t - origin for _, t in kept])
+    # Latest feasible start of each sequence member, given the members after it.
+    slack = np.empty(n_seq)
+    for i in range(n_seq - 1, -1, -1):
+        own = latest[seq_arr[i]]
+        slack[i] = own if i == n_seq - 1 else min(own, slack[i + 1] - dur[seq_arr[i]] - orbit.setup_time[seq_arr[i], seq_arr[i + 1]])
+    # Gap p lies between a = seq[p-1] (absent for p = 0) and b = seq[p] (absent for p = n_seq): [L+1].
+    has_a, has_b = np.arange(n_seq + 1) > 0, np.arange(n_seq + 1) < n_seq
+    a = np.where(has_a, np.r_[0, seq_arr][: n_seq + 1], 0)
+    b = np.where(has_b, np.r_[seq_arr, 0][: n_seq + 1], 0)
+    ready_a = np.where(has_a, np.r_[0.0, local + dur[seq_arr]][: n_seq + 1], -np.inf)
+    slack_b = np.where(has_b, np.r_[slack, 0.0][: n_seq + 1], np.inf)
+    st_aj = np.where(has_a[None, :], orbit.setup_time[a].T, 0.0)  # [W, L+1]: setup a -> j
+    earliest = np.maximum(start[:, None], ready_a[None, :] + st_aj)
+    fits = earliest <= latest[:, None] + TIME_TOL
+    begin = np.minimum(earliest, latest[:, None])
+    st_jb = np.where(has_b[None, :], orbit.setup_time[:, b], 0.0)  # [W, L+1]: setup j -> b
+    b_start = np.maximum(np.where(has_b, start[b], -np.inf)[None, :], begin + dur[:, None] + st_jb)
+    fits &= ~has_b[None, :] | (b_start <= slack_b[None, :] + TIME_TOL)
+    slew = (np.where(has_a[None, :], orbit.slew_energy[a].T, 0.0) + np.where(has_b[None, :], orbit.slew_energy[:, b], 0.0)
+            - np.where(has_a & has_b, orbit.slew_energy[a, b], 0.0)[None, :])
+    energy = energy_now + orbit.energy_rate * dur[:, None] + slew
+    fits &= energy <= orbit.energy_capacity + budget_tolerance(orbit.energy_capacity)
+    fits &= (mem_now + orbit.memory_rate * dur <= orbit.memory_capacity + budget_tolerance(orbit.memory_capacity))[:, None]
+    fits[seq_arr] = False
+    energy = np.where(fits, energy, np.inf)
+    pos = np.argmin(energy, axis=1)  # the first of the cheapest positions, as the plain version
+    added = energy[np.arange(w), pos] - energy_now
+    cost = orbit.memory_rate * dur / max(orbit.memory_capacity, 1e-12) + added / max(orbit.energy_capacity, 1e-12)
+    return pos, np.where(np.any(fits, axis=1), cost, np.inf)
 
 
 def greedy_windows(inst: Instance) -> list[list[int]]:
@@ -52,40 +90,29 @@ def greedy_windows(inst: Instance) -> list[list[int]]:
     return greedy_until(inst, None)[0]
 
 
-def greedy_until(inst: Instance, deadline: float | None) -> tuple[list[list[int]], bool]:
+def greedy_until(inst: Instance, deadline: float | None, start: list[list[int]] | None = None) -> tuple[list[list[int]], bool]:
     """(window sequences, complete): greedy insertion that stops inserting at `deadline` (a
-    `time.perf_counter()` value; None: never). A stopped schedule is feasible, only shorter."""
-    seqs: list[list[int]] = [[] for _ in inst.orbits]
-    energy_used = [0.0] * inst.num_orbits
+    `time.perf_counter()` value; None: never). A stopped schedule is feasible, only shorter.
+    With `start` (feasible sequences per orbit) the insertion continues from that schedule."""
+    seqs: list[list[int]] = [list(seq) for seq in start] if start is not None else [[] for _ in inst.orbits]
     fail = np.ones(inst.num_tasks)
-    options: list[dict[int, tuple[int, float]]] = []
-
-    def refresh(k: int) -> None:
-        o = inst.orbits[k]
-        used = set(seqs[k])
-        options[k] = {j: ins for j in range(o.num_windows) if j not in used and (ins := _best_insertion(o, seqs[k], energy_used[k], j))}
-
-    for k in range(inst.num_orbits):
-        options.append({})
-        refresh(k)
+    for o, seq in zip(inst.orbits, seqs):
+        for j in seq:
+            fail[o.task[j]] *= 1.0 - o.p[j]
+    options = [best_insertions(o, seq) for o, seq in zip(inst.orbits, seqs)]  # per orbit ([W] position, [W] cost)
+    tasks = [o.task for o in inst.orbits]
     while deadline is None or time.perf_counter() < deadline:
-        best = None
-        for k, opts in enumerate(options):
-            o = inst.orbits[k]
-            for j, (pos, cost) in opts.items():
-                gain = inst.profit[o.task[j]] * fail[o.task[j]] * o.p[j]
-                if gain <= 0:
-                    continue
-                score = gain / (cost + 1e-9)
-                if best is None or score > best[0]:
-                    best = (score, k, j, pos)
-        if best is None:
+        # Every orbit's candidates in (orbit, window) order; the first best score wins, as a scan would.
+        gains = [inst.profit[t] * fail[t] * o.p for t, o in zip(tasks, inst.orbits)]
+        scores = np.concatenate([np.where((g > 0) & np.isfinite(c), g / (c + 1e-9), -np.inf) for g, (_, c) in zip(gains, options)])
+        if not scores.size or scores.max() == -np.inf:
             return seqs, True
-        _, k, j, pos = best
-        seqs[k].insert(pos, j)
+        flat = int(np.argmax(scores))
+        k = int(np.searchsorted(np.cumsum([o.num_windows for o in inst.orbits]), flat, side="right"))
+        j = flat - sum(o.num_windows for o in inst.orbits[:k])
+        seqs[k].insert(int(options[k][0][j]), j)
         fail[inst.orbits[k].task[j]] *= 1.0 - inst.orbits[k].p[j]
-        energy_used[k] = _fits(inst.orbits[k], seqs[k])[2]
-        refresh(k)
+        options[k] = best_insertions(inst.orbits[k], seqs[k])
     return seqs, False
 
 

@@ -28,7 +28,7 @@ from .solve import SolveResult, Solver
 
 # With a time limit and the improvement pass on, the main search gets this share of the time (the
 # rest goes to the ascent, which gains more per second on every set measured: docs/RESULTS.md).
-MAIN_SEARCH_SHARE = 0.25
+MAIN_SEARCH_SHARE = 0.1
 # The greedy warm start may use at most this share of a time limit; where it needs more (15-300,
 # 15-500: minutes per instance) it stops early and its partial, feasible schedule is the candidate.
 WARM_START_SHARE = 0.3

@@ -85,3 +85,49 @@ def random_tiny_instance(rng: np.random.Generator, name: str, max_orbits: int = 
         )
     profit = rng.integers(1, 10, n).astype(float)
     return Instance(name=name, profit=profit, orbits=tuple(orbits))
+
+
+def plain_greedy_windows(inst: Instance) -> list[list[int]]:
+    """jaxsat.greedy's rule the slow, obvious way (the implementation it had before it was
+    vectorised): every trial insertion replayed in full, every candidate scanned in Python."""
+    from jaxsat.schedule import realize_orbit
+
+    def fits(orbit, seq):
+        _, dropped, mem, energy = realize_orbit(orbit, seq)
+        return dropped == 0, mem, energy
+
+    def best_insertion(orbit, seq, energy_now, j):
+        best = None
+        for pos in range(len(seq) + 1):
+            ok, _, energy = fits(orbit, seq[:pos] + [j] + seq[pos:])
+            if ok and (best is None or energy < best[1]):
+                best = (pos, energy)
+        if best is None:
+            return None
+        cost = orbit.memory_rate * orbit.duration[j] / max(orbit.memory_capacity, 1e-12)
+        return best[0], cost + (best[1] - energy_now) / max(orbit.energy_capacity, 1e-12)
+
+    seqs = [[] for _ in inst.orbits]
+    energy_used = [0.0] * inst.num_orbits
+    fail = np.ones(inst.num_tasks)
+
+    def options_of(k):
+        o = inst.orbits[k]
+        return {j: ins for j in range(o.num_windows) if j not in seqs[k] and (ins := best_insertion(o, seqs[k], energy_used[k], j))}
+
+    options = [options_of(k) for k in range(inst.num_orbits)]
+    while True:
+        best = None
+        for k, opts in enumerate(options):
+            o = inst.orbits[k]
+            for j, (pos, cost) in opts.items():
+                gain = inst.profit[o.task[j]] * fail[o.task[j]] * o.p[j]
+                if gain > 0 and (best is None or gain / (cost + 1e-9) > best[0]):
+                    best = (gain / (cost + 1e-9), k, j, pos)
+        if best is None:
+            return seqs
+        _, k, j, pos = best
+        seqs[k].insert(pos, j)
+        fail[inst.orbits[k].task[j]] *= 1.0 - inst.orbits[k].p[j]
+        energy_used[k] = fits(inst.orbits[k], seqs[k])[2]
+        options[k] = options_of(k)

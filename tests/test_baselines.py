@@ -6,13 +6,13 @@ import json
 import numpy as np
 import pytest
 from conftest import FIXTURES, SMALL
-from reference import brute_force_optimum
+from reference import brute_force_optimum, plain_greedy_windows
 
 from jaxsat.check import check_schedule
 from jaxsat.cli import main
 from jaxsat.exact import solve_exact
 from jaxsat.generate import generate_instance
-from jaxsat.greedy import solve_greedy
+from jaxsat.greedy import greedy_until, greedy_windows, solve_greedy
 from jaxsat.instance import load_instance
 from jaxsat.solve import Solver
 
@@ -100,3 +100,19 @@ def test_greedy_command_writes_checked_files(tmp_path):
     assert report.feasible and doc["expected_value"] == report.value
     assert report.value == pytest.approx(9.3)  # greedy happens to be optimal here
     assert "greedy" in (out / "summary.csv").read_text()
+
+
+def test_vectorised_greedy_equals_the_plain_one(tiny_instances):
+    """Window for window on the tiny instances (agile windows, arbitrary setups) and on generated
+    sets with dense orbits, where positions and candidates tie most often."""
+    dense = [generate_instance(name, i, 4) for name in ("9-40", "21-60") for i in range(2)]
+    for inst in tiny_instances + dense:
+        assert greedy_windows(inst) == plain_greedy_windows(inst), inst.name
+
+
+def test_greedy_stopped_early_is_feasible_and_shorter():
+    inst = generate_instance("21-60", 0, 4)
+    full, complete = greedy_until(inst, None)
+    cut, stopped = greedy_until(inst, 0.0)  # a deadline already past: nothing inserted
+    assert complete and not stopped and all(seq == [] for seq in cut)
+    assert solve_greedy(inst).report.value > 0 and sum(map(len, full)) > 0

@@ -1,16 +1,19 @@
 """Coordinate ascent over orbits: re-solve one orbit at a time with the others fixed.
 
-A sweep, for every instance still improving:
+A sweep, for every instance:
   1. orbits whose window sets can be enumerated (sparse orbits) get their exact best response:
      the enumerated set with the highest discounted profit (`exact.orbit_window_sets`, the CP-SAT
      model's enumeration), one orbit after the other, each seeing the moves before it;
-  2. every other orbit of every instance becomes a one-orbit subproblem (`subproblem.py`); all of
-     them are solved in one batched, compiled MCTS call (one shape for the whole run, so one compile);
-  3. the answers are accepted one orbit at a time, each re-valued with the checker's formula against
-     the schedule as it stands, and kept only if the expected value rises.
-After two sweeps with no kept move an instance is at a local optimum: it is remembered, and the
-ascent restarts from a perturbed copy of the best schedule so far (`_kick`: iterated local search),
-until the sweeps or the time run out. The best schedule seen is returned.
+  2. every other orbit gets the one-orbit greedy's answers (`_greedy_moves`: refilled from empty,
+     continued, and ruin-and-recreate without each observation in turn);
+  3. where steps 1-2 kept nothing, every such orbit of every such instance becomes a one-orbit
+     subproblem (`subproblem.py`), all solved in one batched, compiled MCTS call per bucket;
+  4. every answer is re-valued with the checker's formula against the schedule as it stands and
+     kept only if the expected value rises.
+After two sweeps with no kept move an instance is at a local optimum: it is remembered, a joint
+exact move of two random enumerable orbits is tried (`_pair_move`), and failing that the ascent
+restarts from a perturbed copy of the best schedule so far (`_kick`: iterated local search), until
+the sweeps or the time run out. The best schedule seen is returned.
 
 Why it pays: the main search builds the schedule orbit after orbit in time order and decides early
 orbits without seeing later ones; greedy insertion fills every orbit at once but never revisits a
@@ -29,6 +32,7 @@ import numpy as np
 
 from ..check import expected_value
 from ..exact import orbit_window_sets
+from ..greedy import greedy_until
 from ..instance import Instance
 from ..padding import bucket_shape
 from ..schedule import realize_orbit
@@ -38,11 +42,11 @@ from .subproblem import orbit_share, orbit_subproblem, outside_failure
 
 # Enumeration limits for the exact best response: beyond these an orbit goes to the search. An
 # orbit of more than MAX_WINDOWS windows is not tried (none of the 9-60 or larger sets' orbits
-# enumerate, and trying costs ~0.1 s per orbit); below it the state limit keeps a failed attempt
-# under ~0.1 s (measured on 9-40, 21-60).
-MAX_WINDOWS = 40
-MAX_SETS = 2000
-MAX_STATES = 4000
+# enumerate); below it the search may visit STATE_BUDGET / W states, each costing ~W steps, so a
+# failed attempt costs about the same (~0.1 s) whatever the orbit's size (measured on 9-40, 21-60).
+MAX_WINDOWS = 24
+MAX_SETS = 3000
+STATE_BUDGET = 200_000
 
 
 @dataclass
@@ -63,7 +67,7 @@ def _set_matrix(orbit) -> tuple[list[tuple[int, ...]], np.ndarray] | None:
     """(sets, [S, W] 0/1 membership) of the orbit's maximal window sets, or None when too many."""
     if orbit.num_windows > MAX_WINDOWS:
         return None
-    sets = orbit_window_sets(orbit, MAX_SETS, MAX_STATES)
+    sets = orbit_window_sets(orbit, MAX_SETS, STATE_BUDGET // max(1, orbit.num_windows))
     if sets is None:
         return None
     member = np.zeros((len(sets), orbit.num_windows))
@@ -125,9 +129,15 @@ def orbit_ascent(
         if remaining() <= 0:
             break
         for a in range(len(instances)):
-            if idle[a] >= 2:  # a local optimum: remember it, and restart from a kicked copy of the best
+            if idle[a] >= 2:  # a local optimum: remember it; try a joint move of two orbits, else restart
                 if values[a] > best[a][0]:
                     best[a] = (values[a], [list(seq) for seq in current[a]])
+                pair = _pair_move(instances[a], current[a], tables[a], rngs[a])
+                if pair is not None and expected_value(instances[a], pair) > values[a] + 1e-9 * max(1.0, abs(values[a])):
+                    current[a], values[a] = pair, expected_value(instances[a], pair)
+                    moves[a] += 1
+                    idle[a] = 0
+                    continue
                 current[a] = _kick(instances[a], best[a][1], tables[a], rngs[a])
                 values[a] = expected_value(instances[a], current[a])
                 kicks[a] += 1
@@ -138,8 +148,13 @@ def orbit_ascent(
             for k, table in enumerate(tables[a]):
                 if table is not None:
                     keep_if_better(a, k, _exact_response(instances[a], current[a], k, table))
+            for k in searched[a]:  # one-orbit greedy moves: cheap, and often right where the search is slow
+                for seq in _greedy_moves(orbit_subproblem(instances[a], current[a], k, "greedy"), current[a][k]):
+                    keep_if_better(a, k, seq)
+        # The one-orbit search only where the cheap moves found nothing this sweep.
+        stalled = [a for a in range(len(instances)) if not kept[a]]
         for shape, solver in solvers.items():
-            jobs = [(a, k) for a in range(len(instances)) if shapes[a] == shape for k in searched[a]]
+            jobs = [(a, k) for a in stalled if shapes[a] == shape for k in searched[a]]
             if not jobs:
                 continue
             subs = [orbit_subproblem(instances[a], current[a], k, f"{instances[a].name}#orbit{k}#sweep{sweep}") for a, k in jobs]
@@ -167,6 +182,46 @@ def orbit_ascent(
                      sum(t is not None for t in tables[a]), simulations[a], seconds, compile_seconds)
         for a in range(len(instances))
     ]
+
+
+def _greedy_moves(sub: Instance, seq: list[int]):
+    """Candidate sequences for a one-orbit subproblem from greedy insertion: refilled from empty,
+    continued from `seq`, and continued from `seq` less each one of its observations (ruin and
+    recreate; the removal replayed, so every candidate is feasible)."""
+    orbit = sub.orbits[0]
+    yield greedy_until(sub, None)[0][0]
+    yield greedy_until(sub, None, [seq])[0][0]
+    for drop in range(len(seq)):
+        rest = [j for j, _ in realize_orbit(orbit, seq[:drop] + seq[drop + 1:])[0]]
+        yield greedy_until(sub, None, [rest])[0][0]
+
+
+def _pair_move(inst: Instance, windows: list[list[int]], tables, rng: np.random.Generator) -> list[list[int]] | None:
+    """The exact joint best response of two random enumerable orbits k, l (the others fixed), or
+    None with fewer than two. Values every pair of their window sets at once:
+    share_k[s] + share_l[s'] - sum over tasks in both of w_i f_i p_ik p_il, with f_i the failure
+    probability outside k and l (a [S_k, S_l] matrix product)."""
+    enumerable = [k for k, t in enumerate(tables) if t is not None]
+    if len(enumerable) < 2:
+        return None
+    k, l = (int(x) for x in rng.choice(enumerable, size=2, replace=False))
+    fixed = [seq if o not in (k, l) else [] for o, seq in enumerate(windows)]
+    weight = inst.profit * outside_failure(inst, fixed, k)  # orbit l is empty in `fixed`: f outside k and l
+
+    def task_matrix(o):  # [S, n]: p of the window observing task t in set s, else 0
+        sets, member = tables[o]
+        orbit = inst.orbits[o]
+        onehot = np.zeros((orbit.num_windows, inst.num_tasks))
+        onehot[np.arange(orbit.num_windows), orbit.task] = orbit.p
+        return sets, member @ onehot
+
+    sets_k, pk = task_matrix(k)
+    sets_l, pl = task_matrix(l)
+    total = (pk @ weight)[:, None] + (pl @ weight)[None, :] - (pk * weight) @ pl.T
+    r, c = np.unravel_index(int(np.argmax(total)), total.shape)
+    out = [list(seq) for seq in windows]
+    out[k], out[l] = list(sets_k[r]), list(sets_l[c])
+    return out
 
 
 def _kick(inst: Instance, windows: list[list[int]], tables, rng: np.random.Generator) -> list[list[int]]:

@@ -129,3 +129,75 @@ def _check_orbit(inst: Instance, k: int, orbit, seq, bad: list[str]) -> tuple[li
     if energy > orbit.energy_capacity + budget_tolerance(orbit.energy_capacity):
         bad.append(f"{path}: energy {energy:.9g} (observation + slew) exceeds capacity {orbit.energy_capacity:.9g}")
     return chosen, mem, energy
+
+
+_SCHEDULE_KEYS = {"format", "instance", "expected_value", "normalized_value", "orbits", "solver"}
+_OBSERVATION_KEYS = {"window", "task", "start"}
+
+
+def load_schedule(path) -> dict:
+    """Read a schedule file strictly: JSON without NaN / Infinity or duplicate keys, known fields of
+    the right types. A bad file raises InstanceError naming the file and the JSON path (exit 2);
+    whether the schedule is feasible is `check_schedule`'s question (exit 1)."""
+    import json
+    import math
+    from pathlib import Path
+
+    from .instance import InstanceError
+
+    file = str(path)
+
+    def pairs(items):
+        out = {}
+        for key, value in items:
+            if key in out:
+                raise InstanceError(file, "$", f"duplicate key {key!r}")
+            out[key] = value
+        return out
+
+    def constant(name):
+        raise InstanceError(file, "$", f"non-finite literal {name} is not allowed")
+
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"), object_pairs_hook=pairs, parse_constant=constant)
+    except OSError as e:
+        raise InstanceError(file, "$", f"cannot read: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise InstanceError(file, "$", "not UTF-8 text") from None
+    except RecursionError:
+        raise InstanceError(file, "$", "nested too deeply to be a schedule") from None
+    except ValueError as e:
+        raise InstanceError(file, "$", f"not valid JSON: {e}") from None
+
+    def number(value, where) -> None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
+            raise InstanceError(file, where, f"expected a finite number, got {value!r}")
+
+    if not isinstance(data, dict):
+        raise InstanceError(file, "$", "expected an object")
+    for key in sorted(data.keys() - _SCHEDULE_KEYS):
+        raise InstanceError(file, f"$.{key}", f"unknown field (allowed: {', '.join(sorted(_SCHEDULE_KEYS))})")
+    for key in ("format", "instance", "orbits"):
+        if key not in data:
+            raise InstanceError(file, f"$.{key}", "missing")
+    if not isinstance(data["format"], str) or not isinstance(data["instance"], str):
+        raise InstanceError(file, "$.format" if not isinstance(data["format"], str) else "$.instance", "expected a string")
+    for key in ("expected_value", "normalized_value"):
+        if key in data:
+            number(data[key], f"$.{key}")
+    if not isinstance(data["orbits"], list):
+        raise InstanceError(file, "$.orbits", "expected an array of orbits")
+    for k, seq in enumerate(data["orbits"]):
+        if not isinstance(seq, list):
+            raise InstanceError(file, f"$.orbits[{k}]", "expected an array of observations")
+        for pos, obs in enumerate(seq):
+            where = f"$.orbits[{k}][{pos}]"
+            if not isinstance(obs, dict):
+                raise InstanceError(file, where, "expected an object with window, task, start")
+            for key in sorted(obs.keys() ^ _OBSERVATION_KEYS):
+                raise InstanceError(file, f"{where}.{key}", "unknown field" if key in obs else "missing")
+            for key in ("window", "task"):
+                if isinstance(obs[key], bool) or not isinstance(obs[key], int):
+                    raise InstanceError(file, f"{where}.{key}", f"expected an integer, got {obs[key]!r}")
+            number(obs["start"], f"{where}.start")
+    return data

@@ -14,6 +14,9 @@ from pathlib import Path
 from .instance import InstanceError
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+# What an interrupted command had finished, said in its one line (set as the command goes on).
+INTERRUPT_NOTE = ["nothing was written"]
 
 
 def _positive_int(text: str) -> int:
@@ -53,6 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
                             "the search runs in chunks and the best checked schedule so far is kept; "
                             "--simulations is then the main tree's capacity")
     solve.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    solve.add_argument("--force", action="store_true",
+                       help="re-solve instances whose checked schedule is already in --out (default: skip them "
+                            "when it was made with the same settings; refuse when the settings changed)")
+    solve.add_argument("--max-memory", type=float, dest="max_memory", metavar="GIB",
+                       help="refuse runs whose estimated search memory exceeds this (default: 75%% of RAM)")
     solve.add_argument("--seed", type=int)
     solve.add_argument("--normalize", action="store_true", default=None, help="report value / total profit")
     solve.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
@@ -125,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     except InstanceError as e:
         print(f"jaxsat: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"\njaxsat: interrupted; {INTERRUPT_NOTE[0]}", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 def resolve_settings(args) -> dict:
@@ -179,23 +190,62 @@ def load_all(files: list[Path], out: Path):
         if inst.name in seen:
             raise InstanceError(str(f), "$.name", f"duplicate instance name {inst.name!r} (also in {seen[inst.name]})")
         seen[inst.name] = f
-    if out.exists() and not out.is_dir():
-        raise InstanceError(str(out), "--out", "exists and is not a folder")
+    from .padding import BUCKET_STEP, MAX_ACTIONS, bucket_shape
+    from .report import check_output_folder
+
+    for f, inst in zip(files, instances):
+        windows = bucket_shape(inst)[1]
+        if windows + 1 > MAX_ACTIONS:
+            raise InstanceError(str(f), "$.orbits", f"an orbit has {inst.max_windows} windows (padded to {windows}); "
+                                f"at most {MAX_ACTIONS - BUCKET_STEP} per orbit are supported")
+    check_output_folder(out, [inst.name for inst in instances])
     return instances
 
 
-def write_results(results, out: Path, normalize: bool, extra_solver: dict) -> None:
-    """Write every checked schedule, summary.csv, and print the table."""
-    from .report import summary_csv, summary_rows, table, write_atomic, write_json
+def write_results(results, out: Path, normalize: bool, extra_solver: dict, reused: int = 0) -> None:
+    """Write every checked schedule, then summary.csv rebuilt from all the schedule files in `out`
+    (earlier runs' included), and print this run's table."""
+    from .report import folder_summary_rows, summary_csv, summary_rows, table, write_atomic, write_json
 
-    for r in results:
+    for number, r in enumerate(results, 1):
         r.document["solver"]["config"] = extra_solver
         if normalize:
             r.document["normalized_value"] = r.report.value / float(r.instance.profit.sum())
         write_json(out / f"{r.instance.name}.schedule.json", r.document)
-    rows = summary_rows(results, normalize)
-    write_atomic(out / "summary.csv", summary_csv(rows))
-    print(table(rows))
+        INTERRUPT_NOTE[0] = f"{reused + number} schedule(s) in {out}/ are finished; re-run the same command for the rest"
+    write_atomic(out / "summary.csv", summary_csv(folder_summary_rows(out)))
+    if results:
+        print(table(summary_rows(results, normalize)))
+
+
+def reusable(instances, out: Path, settings: dict, force: bool):
+    """(instances still to solve, number reused): an instance whose schedule in `out` was made with
+    these settings and still passes the checker against it is skipped; one made with other settings
+    is an error naming the setting, unless `force`."""
+    from .check import check_schedule
+
+    todo, reused = [], 0
+    for inst in instances:
+        path = out / f"{inst.name}.schedule.json"
+        if force or not path.is_file():
+            todo.append(inst)
+            continue
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            before = doc["solver"]["config"]
+        except (OSError, ValueError, KeyError, TypeError):
+            todo.append(inst)  # not one of ours, or damaged: solve again and replace it
+            continue
+        changed = sorted(k for k in settings if k not in ("normalize",) and before.get(k) != settings[k])
+        if changed:
+            k = changed[0]
+            raise InstanceError(str(path), f"solver.config.{k}",
+                                f"made with {k} = {before.get(k)!r}, this run has {settings[k]!r}; use --force to re-solve")
+        if check_schedule(inst, doc).feasible:
+            reused += 1
+        else:
+            todo.append(inst)
+    return todo, reused
 
 
 def cmd_solve(args) -> int:
@@ -203,19 +253,28 @@ def cmd_solve(args) -> int:
     instances = load_all(args.files, args.out)
     search_config(settings)  # a bad combination is refused before anything runs
 
+    from .memory import check_memory
     from .pipeline import solve_instances
+    from .report import remove_stale_temporaries
 
+    removed = remove_stale_temporaries(args.out)
+    todo, reused = reusable(instances, args.out, settings, args.force)
+    check_memory(todo, settings, args.max_memory)
+    INTERRUPT_NOTE[0] = (f"{reused} schedule(s) in {args.out}/ were already finished; none written by this run"
+                         if reused else "no schedule was written")
     progress = Progress(enabled=not args.quiet and sys.stderr.isatty())
     try:
-        results = solve_instances(instances, settings, progress)
+        results = solve_instances(todo, settings, progress) if todo else []
     finally:
         progress.close()
-    write_results(results, args.out, settings["normalize"], {**settings, "config_file": str(args.config) if args.config else None})
+    write_results(results, args.out, settings["normalize"], {**settings, "config_file": str(args.config) if args.config else None}, reused)
     compile_s = sum({r.bucket: r.compile_seconds for r in results}.values())
     total = sum(r.seconds for r in results)
     limit = f" of {settings['time_limit']:g} s allowed" if settings["time_limit"] is not None else ""
+    notes = [f"{reused} already solved with these settings, skipped"] if reused else []
+    notes += [f"{removed} stale temporary file(s) removed"] if removed else []
     print(f"\n{len(results)} schedules checked and written to {args.out}/ "
-          f"(search {total:.2f} s{limit}, compile {compile_s:.2f} s)")
+          f"(search {total:.2f} s{limit}, compile {compile_s:.2f} s)" + "".join(f"; {n}" for n in notes))
     return 0
 
 
@@ -229,16 +288,11 @@ def search_config(settings: dict):
 
 
 def cmd_check(args) -> int:
-    from .check import check_schedule
+    from .check import check_schedule, load_schedule
     from .instance import load_instance
 
     inst = load_instance(args.instance)
-    try:
-        schedule = json.loads(args.schedule.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise InstanceError(str(args.schedule), "$", f"cannot read: {e.strerror or e}") from None
-    except ValueError as e:
-        raise InstanceError(str(args.schedule), "$", f"not valid JSON: {e}") from None
+    schedule = load_schedule(args.schedule)
     report = check_schedule(inst, schedule)
     for line in report.violations:
         print(f"violation: {line}")
@@ -294,6 +348,8 @@ def cmd_exact(args) -> int:
     from .instance import load_instance
     from .report import write_json
 
+    if not 0 < args.time_limit < float("inf"):
+        raise InstanceError("jaxsat exact", "--time-limit", f"must be a finite number of seconds > 0, got {args.time_limit}")
     inst = load_instance(args.instance)
     if args.out.is_dir():
         raise InstanceError(str(args.out), "--out", "is a folder; give the schedule file to write")
@@ -321,6 +377,7 @@ def cmd_experiment(args) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise InstanceError(str(args.out), "--out", "exists and is not a folder")
     sets = load_sets(cfg)  # every instance file is validated before any cell runs
+    INTERRUPT_NOTE[0] = f"{args.out / 'cells.csv'} holds every finished cell; re-run with --resume for the rest"
     failed = run_experiment(cfg, args.out, sets, resume=args.resume)
     if failed:
         print(f"jaxsat: {failed} cell(s) failed; see {args.out / 'errors.csv'}", file=sys.stderr)
@@ -349,6 +406,8 @@ def cmd_generate(args) -> int:
     from .report import write_atomic
 
     require_known_set(args.set_name)
+    if not 0 <= args.seed < 2**32:
+        raise InstanceError("jaxsat generate", "--seed", f"must be an integer in 0..2^32-1, got {args.seed}")
     for i in range(args.count):
         inst = generate_instance(args.set_name, i, args.seed)
         text = json.dumps(instance_to_json(inst), separators=(",", ":")) + "\n"

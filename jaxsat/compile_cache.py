@@ -28,4 +28,9 @@ def enable_compilation_cache(path: Path | None = None) -> Path | None:
     # Cache every executable: the searches compile in seconds, not the minutes JAX's default expects.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    # JAX opens its cache once per process; reopen it so a second call with another folder (a
+    # process running several commands, as the tests do) writes where it was told.
+    from jax.experimental.compilation_cache import compilation_cache
+
+    compilation_cache.reset_cache()
     return path

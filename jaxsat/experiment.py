@@ -207,6 +207,8 @@ def load_sets(cfg: dict) -> dict[str, list[Instance]]:
     names: list[str] = []
     for key in (("exploration", "sets"), ("budgets", "sets"), ("comparison", "sets")):
         names += [n for n in cfg[key[0]][key[1]] if n not in names]
+    if not Path(ex["data"]).is_dir():  # a typo here must not silently turn into generated instances
+        raise InstanceError(cfg["config_file"], "experiment.data", f"folder {ex['data']} does not exist")
     sets = {}
     for name in names:
         folder = Path(ex["data"]) / name

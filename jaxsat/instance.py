@@ -22,6 +22,7 @@ import numpy as np
 from .numerics import MAX_ABS_TIME, TIME_TOL
 
 FORMAT = "jaxsat.instance.v1"
+MAX_NAME_BYTES = 240  # a file name's limit is 255 bytes; room for the temporary file's prefix and suffix
 
 _TOP_KEYS = {"format", "name", "profit", "orbits"}
 _ORBIT_KEYS = {
@@ -185,6 +186,8 @@ def parse_instance(data: Any, file: str = "<memory>") -> Instance:
         r.fail("$.name", f"expected a non-empty string, got {_kind(name)}")
     if any(ch in name for ch in '/\\\0') or name in {".", ".."}:
         r.fail("$.name", f"must be usable as a file name, got {name!r}")
+    if len((name + ".schedule.json").encode()) > MAX_NAME_BYTES:  # every output file is named after it
+        r.fail("$.name", f"{len(name.encode())} bytes: at most {MAX_NAME_BYTES - len('.schedule.json')} (output files are named after it)")
 
     profit_list = r.array(top["profit"], "$.profit")
     if not profit_list:
@@ -276,6 +279,8 @@ def load_instance(path: str | Path) -> Instance:
         raise InstanceError(file, "$", f"not valid JSON: {e.msg} at line {e.lineno} column {e.colno}") from None
     except ValueError as e:  # NaN / Infinity literals
         raise InstanceError(file, "$", str(e)) from None
+    except RecursionError:
+        raise InstanceError(file, "$", "nested too deeply to be an instance") from None
     return parse_instance(data, file)
 
 

@@ -59,7 +59,8 @@ def pad_instance(inst: Instance, shape: tuple[int, int, int] | None = None) -> P
     profit = np.zeros(n_pad, f32)
     profit[: inst.num_tasks] = inst.profit
     if w_pad + 1 > MAX_ACTIONS:
-        raise ValueError(f"{inst.name}: {inst.max_windows} windows in one orbit; at most {MAX_ACTIONS - 1} supported")
+        raise ValueError(f"{inst.name}: {inst.max_windows} windows in one orbit (padded to {w_pad}); "
+                         f"at most {MAX_ACTIONS - BUCKET_STEP} per orbit are supported")
     task = np.zeros((m_pad, w_pad), np.int32)
     start = np.zeros((m_pad, w_pad), f32)
     latest = np.full((m_pad, w_pad), -np.inf, f32)  # a padded window is never legal

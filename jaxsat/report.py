@@ -14,13 +14,24 @@ SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "simulations", "s
 _REQUIRED_COLUMNS = ("instance", "variant", "value", "rollouts", "seconds", "feasible", "winner")  # older files lack simulations
 
 
+TEMP_SUFFIX = ".jaxsat-tmp"  # write_atomic's temporary files: `.NAME.XXXXXXXX.jaxsat-tmp`
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_atomic(path: Path, text: str) -> None:
-    """Write `text` to `path` through a temporary file and a rename: never a half-written file."""
+    """Write `text` to `path` through a temporary file and a rename: never a half-written file.
+    The file gets the usual mode (0666 less the umask), not the temporary file's 0600."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -88,8 +99,12 @@ def summarize_folders(folders: Sequence[Path]) -> list[dict]:
             raise InstanceError(str(path), "$", f"cannot read: {e.strerror or e}") from None
         if not records or set(_REQUIRED_COLUMNS) - set(records[0]):
             raise InstanceError(str(path), "$", f"not a jaxsat summary (columns {', '.join(_REQUIRED_COLUMNS)})")
-        values = [float(r["value"]) for r in records]
-        seconds = [float(r["seconds"]) for r in records]
+        try:
+            values = [float(r["value"]) for r in records]
+            seconds = [float(r["seconds"]) for r in records]
+        except (TypeError, ValueError):
+            bad = next(n for n, r in enumerate(records, 2) if not _is_number(r["value"]) or not _is_number(r["seconds"]))
+            raise InstanceError(str(path), f"line {bad}", "value and seconds must be numbers") from None
         rows.append(
             {
                 "folder": str(folder),
@@ -101,3 +116,67 @@ def summarize_folders(folders: Sequence[Path]) -> list[dict]:
             }
         )
     return rows
+
+
+def remove_stale_temporaries(folder: Path) -> int:
+    """Delete the temporary files an interrupted (killed) run left in `folder`; returns how many."""
+    count = 0
+    for tmp in Path(folder).glob(f".*{TEMP_SUFFIX}") if Path(folder).is_dir() else []:
+        tmp.unlink(missing_ok=True)
+        count += 1
+    return count
+
+
+def check_output_folder(out: Path, names: Sequence[str]) -> None:
+    """Refuse, before any work, an output folder that cannot take the files a run will write:
+    not a folder, not writable, or holding a folder where a schedule or summary.csv must go."""
+    from .instance import InstanceError
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InstanceError(str(out), "--out", "exists and is not a folder")
+    ancestor = out
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise InstanceError(str(out), "--out", f"{ancestor} is not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise InstanceError(str(out), "--out", f"{ancestor} is not writable")
+    for name in [f"{n}.schedule.json" for n in names] + ["summary.csv"]:
+        if (out / name).is_dir():
+            raise InstanceError(str(out / name), "--out", "is a folder; a result file must be written there")
+
+
+def folder_summary_rows(out: Path) -> list[dict]:
+    """summary.csv rows rebuilt from every schedule file in `out` (so a re-run into a folder, or an
+    interrupted one, never leaves a summary that disagrees with the files)."""
+    from .instance import InstanceError
+
+    rows = []
+    for path in sorted(Path(out).glob("*.schedule.json")):
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            solver = doc["solver"]
+            rows.append(
+                {
+                    "instance": doc["instance"],
+                    "variant": solver.get("variant", solver.get("name")),
+                    "value": f"{float(doc.get('normalized_value', doc['expected_value'])):.6f}",
+                    "rollouts": solver.get("rollouts_total", solver.get("rollouts", 0)),
+                    "simulations": solver.get("simulations", 0),
+                    "seconds": f"{float(solver['times'].get('seconds', solver['times'].get('search_seconds', 0.0))):.4f}",
+                    "feasible": True,  # only checked schedules are written
+                    "winner": solver.get("winner", solver.get("name")),
+                }
+            )
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise InstanceError(str(path), "$", f"not a jaxsat schedule file ({type(e).__name__}: {e})") from None
+    return rows
+
+
+def _is_number(text) -> bool:
+    try:
+        float(text)
+        return True
+    except (TypeError, ValueError):
+        return False

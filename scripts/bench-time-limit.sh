@@ -12,3 +12,4 @@ bench --set 9-30 9-40 9-50 9-60 --per-instance 10 --count 10
 bench --set 21-20 21-40 21-60 21-120 21-180 21-200 42-120 42-180 42-200 15-300 15-500 --per-instance 10 --count 3
 bench --set 9-30 9-60 --per-instance 10 --count 10 --configs no-improve no-warm-start search-only commit
 bench --set 21-120 --per-instance 10 --count 3 --configs no-improve no-warm-start search-only commit
+bench --set 9-30 9-60 --per-instance 10 --count 10 --configs budget-rollouts ascent-1-sim

@@ -40,6 +40,8 @@ ABLATION = {
     "no-warm-start": {"warm_start": "none"},  # main MCTS + orbit ascent from its schedule
     "search-only": {"improve": "none", "warm_start": "none"},  # the main MCTS alone, time-limited
     "commit": {"improve": "none", "warm_start": "none", "commit_every": 16, "simulations": 65536},
+    "budget-rollouts": {"improve": "none", "warm_start": "none", "rollout_policy": "budget"},
+    "ascent-1-sim": {"improve_simulations": 1},  # the ascent's one-orbit searches cut to one expansion (128 rollouts)
     "paper-max": {"improve": "none", "warm_start": "none", "rollout_policy": "uniform", "simulations": 65536},
 }
 

@@ -45,6 +45,8 @@ from .subproblem import orbit_share, orbit_subproblem, outside_failure
 # enumerate); below it the search may visit STATE_BUDGET / W states, each costing ~W steps, so a
 # failed attempt costs about the same (~0.1 s) whatever the orbit's size (measured on 9-40, 21-60).
 MAX_WINDOWS = 24
+DROP_ONE_MOVES = 3  # per orbit and sweep: enough to keep sweeps fast on 100-window orbits
+RUIN_AND_RECREATE = True  # half the restarts are ruin-and-recreate (`_ruin_and_recreate`), half `_kick`
 MAX_SETS = 3000
 STATE_BUDGET = 200_000
 
@@ -139,6 +141,8 @@ def orbit_ascent(
                     idle[a] = 0
                     continue
                 current[a] = _kick(instances[a], best[a][1], tables[a], rngs[a])
+                if RUIN_AND_RECREATE and rngs[a].random() < 0.5:
+                    current[a] = _ruin_and_recreate(instances[a], best[a][1], rngs[a])
                 values[a] = expected_value(instances[a], current[a])
                 kicks[a] += 1
                 idle[a] = 0
@@ -149,7 +153,7 @@ def orbit_ascent(
                 if table is not None:
                     keep_if_better(a, k, _exact_response(instances[a], current[a], k, table))
             for k in searched[a]:  # one-orbit greedy moves: cheap, and often right where the search is slow
-                for seq in _greedy_moves(orbit_subproblem(instances[a], current[a], k, "greedy"), current[a][k]):
+                for seq in _greedy_moves(orbit_subproblem(instances[a], current[a], k, "greedy"), current[a][k], rngs[a]):
                     keep_if_better(a, k, seq)
         # The one-orbit search only where the cheap moves found nothing this sweep.
         stalled = [a for a in range(len(instances)) if not kept[a]]
@@ -184,14 +188,15 @@ def orbit_ascent(
     ]
 
 
-def _greedy_moves(sub: Instance, seq: list[int]):
+def _greedy_moves(sub: Instance, seq: list[int], rng: np.random.Generator):
     """Candidate sequences for a one-orbit subproblem from greedy insertion: refilled from empty,
-    continued from `seq`, and continued from `seq` less each one of its observations (ruin and
-    recreate; the removal replayed, so every candidate is feasible)."""
+    continued from `seq`, and continued from `seq` less one of its observations, for
+    DROP_ONE_MOVES random ones (ruin and recreate; the removal replayed, so every candidate is
+    feasible)."""
     orbit = sub.orbits[0]
     yield greedy_until(sub, None)[0][0]
     yield greedy_until(sub, None, [seq])[0][0]
-    for drop in range(len(seq)):
+    for drop in rng.permutation(len(seq))[:DROP_ONE_MOVES]:
         rest = [j for j, _ in realize_orbit(orbit, seq[:drop] + seq[drop + 1:])[0]]
         yield greedy_until(sub, None, [rest])[0][0]
 
@@ -241,3 +246,12 @@ def _kick(inst: Instance, windows: list[list[int]], tables, rng: np.random.Gener
         keep = [j for j in out[k] if rng.random() < 0.5]
         out[k] = [j for j, _ in realize_orbit(orbit, keep)[0]]
     return out
+
+
+def _ruin_and_recreate(inst: Instance, windows: list[list[int]], rng: np.random.Generator) -> list[list[int]]:
+    """A larger restart: every observation of the best schedule dropped with probability q (drawn
+    in 5-30 %), each orbit replayed (still feasible), then greedy insertion over the whole instance
+    continued from what is left."""
+    q = rng.uniform(0.05, 0.3)
+    rest = [[j for j, _ in realize_orbit(o, [j for j in seq if rng.random() >= q])[0]] for o, seq in zip(inst.orbits, windows)]
+    return greedy_until(inst, None, rest)[0]

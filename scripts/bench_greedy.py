@@ -49,8 +49,8 @@ def main() -> int:
             plain_s = time.perf_counter() - t0
             same = "yes" if plain == fast else "NO"
         windows = sum(o.num_windows for o in inst.orbits)
-        ratio = f"{plain_s / fast_s:.0f}x" if plain_s != "–" else "–"
-        plain_text = f"{plain_s:.2f}" if plain_s != "–" else "–"
+        ratio = f"{plain_s / fast_s:.1f}x" if plain_s != "–" else "–"
+        plain_text = f"{plain_s:.3f}" if plain_s != "–" else "–"
         print(f"| {name} | {windows} | {sum(map(len, fast))} | {expected_value(inst, fast):.2f} | {fast_s:.3f} | {plain_text} | {ratio} | {same} |",
               flush=True)
     return 0

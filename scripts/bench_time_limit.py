@@ -33,14 +33,16 @@ from jaxsat.instance import load_instance  # noqa: E402
 from jaxsat.pipeline import solve_instances  # noqa: E402
 from jaxsat.provenance import runtime_info  # noqa: E402
 
-# Each configuration is the default with the listed settings changed.
+# Each configuration is the default with the listed settings changed. Without the ascent the main
+# search gets the whole limit, so its tree capacity is raised to use it (65,536 nodes).
+BIG = {"simulations": 65536}
 ABLATION = {
     "default": {},
-    "no-improve": {"improve": "none"},  # greedy warm start + main MCTS
+    "no-improve": {"improve": "none", **BIG},  # greedy warm start + main MCTS
     "no-warm-start": {"warm_start": "none"},  # main MCTS + orbit ascent from its schedule
-    "search-only": {"improve": "none", "warm_start": "none"},  # the main MCTS alone, time-limited
+    "search-only": {"improve": "none", "warm_start": "none", **BIG},  # the main MCTS alone, time-limited
     "commit": {"improve": "none", "warm_start": "none", "commit_every": 16, "simulations": 65536},
-    "budget-rollouts": {"improve": "none", "warm_start": "none", "rollout_policy": "budget"},
+    "budget-rollouts": {"improve": "none", "warm_start": "none", "rollout_policy": "budget", **BIG},
     "ascent-1-sim": {"improve_simulations": 1},  # the ascent's one-orbit searches cut to one expansion (128 rollouts)
     "paper-max": {"improve": "none", "warm_start": "none", "rollout_policy": "uniform", "simulations": 65536},
 }

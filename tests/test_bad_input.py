@@ -233,3 +233,18 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path, tiny_instances):
     lines = [line for line in err.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("jaxsat: interrupted;"), err
     assert not list(out.glob("*.schedule.json")) and not list(out.glob(".*"))
+
+
+def test_too_many_windows_refused_before_solving(tmp_path, capsys, monkeypatch):
+    """The action-index limit, lowered so that a small file reaches it (a real 4089-window orbit
+    is tens of MB of JSON): one line naming the file, the limit stated correctly, nothing written."""
+    from jaxsat.generate import generate_instance
+
+    inst = generate_instance("9-20", 0, 0)
+    path = write_instance(tmp_path / "i.json", inst)
+    monkeypatch.setattr("jaxsat.padding.MAX_ACTIONS", 16)
+    out = tmp_path / "out"
+    assert main(["solve", str(path), "--out", str(out), *BUDGET]) == 2
+    line = _one_line(capsys, str(path), "$.orbits", "at most 8 per orbit")
+    assert f"an orbit has {inst.max_windows} windows" in line
+    assert not out.exists()

@@ -205,7 +205,7 @@ def load_all(files: list[Path], out: Path):
 def write_results(results, out: Path, normalize: bool, extra_solver: dict, reused: int = 0) -> None:
     """Write every checked schedule, then summary.csv rebuilt from all the schedule files in `out`
     (earlier runs' included), and print this run's table."""
-    from .report import folder_summary_rows, summary_csv, summary_rows, table, write_atomic, write_json
+    from .report import folder_summary_rows, summary_csv, table, write_atomic, write_json
 
     for number, r in enumerate(results, 1):
         r.document["solver"]["config"] = extra_solver
@@ -213,9 +213,11 @@ def write_results(results, out: Path, normalize: bool, extra_solver: dict, reuse
             r.document["normalized_value"] = r.report.value / float(r.instance.profit.sum())
         write_json(out / f"{r.instance.name}.schedule.json", r.document)
         INTERRUPT_NOTE[0] = f"{reused + number} schedule(s) in {out}/ are finished; re-run the same command for the rest"
-    write_atomic(out / "summary.csv", summary_csv(folder_summary_rows(out)))
-    if results:
-        print(table(summary_rows(results, normalize)))
+    rows = folder_summary_rows(out)
+    write_atomic(out / "summary.csv", summary_csv(rows))
+    if results:  # this run's rows, in input order, read back from the files just written
+        by_name = {row["instance"]: row for row in rows}
+        print(table([by_name[r.instance.name] for r in results]))
 
 
 def reusable(instances, out: Path, settings: dict, force: bool):

@@ -42,27 +42,6 @@ def write_json(path: Path, data: dict) -> None:
     write_atomic(path, json.dumps(data, indent=1, allow_nan=False) + "\n")  # strict JSON: no NaN or Infinity
 
 
-def summary_rows(results, normalize: bool = False) -> list[dict]:
-    rows = []
-    for r in results:
-        value = r.report.value
-        if normalize:
-            value /= float(r.instance.profit.sum())
-        rows.append(
-            {
-                "instance": r.instance.name,
-                "variant": r.document["solver"]["variant"],
-                "value": f"{value:.6f}",
-                "rollouts": r.rollouts,
-                "simulations": r.simulations,
-                "seconds": f"{r.seconds:.4f}",
-                "feasible": r.report.feasible,
-                "winner": r.winner,
-            }
-        )
-    return rows
-
-
 def csv_text(rows: Sequence[dict], columns: Sequence[str]) -> str:
     """`rows` as CSV with these columns (keys outside them are left out)."""
     buf = io.StringIO()

@@ -111,9 +111,7 @@ class Solver:
         results: dict[int, list] = {b: [None] * len(instances) for b in budgets}
         c = jnp.float32(self.config.c)
         for bucket, members in self._groups(instances).items():
-            problems = stack_problems([pad_instance(instances[i], bucket) for i in members])
-            keys = jnp.stack([instance_key(self.seed, instances[i].name) for i in members])
-            (new_trees, advance), compile_s = compiled_search(self.config, problems, keys)
+            problems, keys, (new_trees, advance), compile_s = self._compiled_bucket(instances, bucket, members)
             t0 = time.perf_counter()
             trees = new_trees(problems)
             done = 0
@@ -121,10 +119,7 @@ class Solver:
                 trees, out = jax.block_until_ready(advance(problems, keys, trees, jnp.int32(done), jnp.int32(budget), c))
                 seconds = (time.perf_counter() - t0) / len(members)
                 done = budget
-                out = jax.tree.map(np.asarray, out)
-                for row, i in enumerate(members):
-                    one = jax.tree.map(lambda x: x[row], out)
-                    results[budget][i] = self._finish(instances[i], one, bucket, len(members), seconds, compile_s, budget)
+                self._finish_bucket(results[budget], instances, members, out, bucket, seconds, compile_s, budget)
         return results
 
     def solve_timed(self, instances: Sequence[Instance], time_limit: float, progress=None) -> list[SolveResult]:
@@ -138,9 +133,7 @@ class Solver:
         groups = self._groups(instances)
         spent, left = 0.0, len(instances)
         for number, (bucket, members) in enumerate(groups.items(), 1):
-            problems = stack_problems([pad_instance(instances[i], bucket) for i in members])
-            keys = jnp.stack([instance_key(self.seed, instances[i].name) for i in members])
-            (new_trees, advance), compile_s = compiled_search(self.config, problems, keys)
+            problems, keys, (new_trees, advance), compile_s = self._compiled_bucket(instances, bucket, members)
             share = max(0.0, time_limit - spent) * len(members) / left
             t0 = time.perf_counter()
             trees = new_trees(problems)
@@ -165,12 +158,22 @@ class Solver:
             seconds = time.perf_counter() - t0
             spent += seconds
             left -= len(members)
-            out = jax.tree.map(np.asarray, out)
-            for row, i in enumerate(members):
-                one = jax.tree.map(lambda x: x[row], out)
-                results[i] = self._finish(instances[i], one, bucket, len(members), seconds / len(members), compile_s, done,
-                                          time_limit=time_limit)
+            self._finish_bucket(results, instances, members, out, bucket, seconds / len(members), compile_s, done, time_limit)
         return results
+
+    def _compiled_bucket(self, instances: Sequence[Instance], bucket, members: list[int]):
+        """(problems, keys, (new_trees, advance), compile seconds) of one bucket's members."""
+        problems = stack_problems([pad_instance(instances[i], bucket) for i in members])
+        keys = jnp.stack([instance_key(self.seed, instances[i].name) for i in members])
+        return (problems, keys, *compiled_search(self.config, problems, keys))
+
+    def _finish_bucket(self, results: list, instances, members: list[int], out, bucket, seconds: float, compile_s: float,
+                       simulations: int, time_limit: float | None = None) -> None:
+        """Write each member's checked result (row `row` of the batched `out`) into `results`."""
+        out = jax.tree.map(np.asarray, out)
+        for row, i in enumerate(members):
+            one = jax.tree.map(lambda x: x[row], out)
+            results[i] = self._finish(instances[i], one, bucket, len(members), seconds, compile_s, simulations, time_limit)
 
     def _finish(self, inst: Instance, out, bucket, batch: int, seconds: float, compile_s: float, simulations: int,
                 time_limit: float | None = None) -> SolveResult:

@@ -38,7 +38,7 @@ from ..padding import bucket_shape
 from ..schedule import realize_orbit
 from ..search import SearchConfig
 from ..solve import Solver
-from .subproblem import orbit_share, orbit_subproblem, outside_failure
+from .subproblem import orbit_share, orbit_subproblem, outside_failure, window_gains
 
 # Enumeration limits for the exact best response: beyond these an orbit goes to the search. An
 # orbit of more than MAX_WINDOWS windows is not tried (none of the 9-60 or larger sets' orbits
@@ -80,9 +80,17 @@ def _set_matrix(orbit) -> tuple[list[tuple[int, ...]], np.ndarray] | None:
 
 def _exact_response(inst: Instance, windows: list[list[int]], k: int, table) -> list[int]:
     sets, member = table
-    orbit = inst.orbits[k]
-    gain = inst.profit[orbit.task] * outside_failure(inst, windows, k)[orbit.task] * orbit.p
-    return list(sets[int(np.argmax(member @ gain))])
+    return list(sets[int(np.argmax(member @ window_gains(inst, windows, k)))])
+
+
+def _replayed(orbit, seq: list[int]) -> list[int]:
+    """`seq` less whatever no longer fits after a removal (earliest-start replay)."""
+    return [j for j, _ in realize_orbit(orbit, seq)[0]]
+
+
+def _improves(value: float, than: float) -> bool:
+    """The ascent's acceptance rule: a rise beyond float noise."""
+    return value > than + 1e-9 * max(1.0, abs(than))
 
 
 def orbit_ascent(
@@ -122,7 +130,7 @@ def orbit_ascent(
         trial = list(current[a])
         trial[k] = seq
         value = expected_value(instances[a], trial)
-        if value > values[a] + 1e-9 * max(1.0, abs(values[a])):
+        if _improves(value, values[a]):
             current[a], values[a] = trial, value
             moves[a] += 1
             kept[a] = True
@@ -135,8 +143,9 @@ def orbit_ascent(
                 if values[a] > best[a][0]:
                     best[a] = (values[a], [list(seq) for seq in current[a]])
                 pair = _pair_move(instances[a], current[a], tables[a], rngs[a])
-                if pair is not None and expected_value(instances[a], pair) > values[a] + 1e-9 * max(1.0, abs(values[a])):
-                    current[a], values[a] = pair, expected_value(instances[a], pair)
+                pair_value = expected_value(instances[a], pair) if pair is not None else None
+                if pair is not None and _improves(pair_value, values[a]):
+                    current[a], values[a] = pair, pair_value
                     moves[a] += 1
                     idle[a] = 0
                     continue
@@ -197,8 +206,7 @@ def _greedy_moves(sub: Instance, seq: list[int], rng: np.random.Generator):
     yield greedy_until(sub, None)[0][0]
     yield greedy_until(sub, None, [seq])[0][0]
     for drop in rng.permutation(len(seq))[:DROP_ONE_MOVES]:
-        rest = [j for j, _ in realize_orbit(orbit, seq[:drop] + seq[drop + 1:])[0]]
-        yield greedy_until(sub, None, [rest])[0][0]
+        yield greedy_until(sub, None, [_replayed(orbit, seq[:drop] + seq[drop + 1:])])[0][0]
 
 
 def _pair_move(inst: Instance, windows: list[list[int]], tables, rng: np.random.Generator) -> list[list[int]] | None:
@@ -238,13 +246,11 @@ def _kick(inst: Instance, windows: list[list[int]], tables, rng: np.random.Gener
     orbit = inst.orbits[k]
     if tables[k] is not None:
         sets, member = tables[k]
-        gain = inst.profit[orbit.task] * outside_failure(inst, out, k)[orbit.task] * orbit.p
-        ranked = [r for r in np.argsort(-(member @ gain), kind="stable")[:6] if list(sets[r]) != out[k]]
+        ranked = [r for r in np.argsort(-(member @ window_gains(inst, out, k)), kind="stable")[:6] if list(sets[r]) != out[k]]
         if ranked:
             out[k] = list(sets[ranked[int(rng.integers(len(ranked)))]])
     else:
-        keep = [j for j in out[k] if rng.random() < 0.5]
-        out[k] = [j for j, _ in realize_orbit(orbit, keep)[0]]
+        out[k] = _replayed(orbit, [j for j in out[k] if rng.random() < 0.5])
     return out
 
 
@@ -253,5 +259,5 @@ def _ruin_and_recreate(inst: Instance, windows: list[list[int]], rng: np.random.
     in 5-30 %), each orbit replayed (still feasible), then greedy insertion over the whole instance
     continued from what is left."""
     q = rng.uniform(0.05, 0.3)
-    rest = [[j for j, _ in realize_orbit(o, [j for j in seq if rng.random() >= q])[0]] for o, seq in zip(inst.orbits, windows)]
+    rest = [_replayed(o, [j for j in seq if rng.random() >= q]) for o, seq in zip(inst.orbits, windows)]
     return greedy_until(inst, None, rest)[0]

@@ -26,6 +26,13 @@ def outside_failure(inst: Instance, windows: list[list[int]], k: int) -> np.ndar
     return fail
 
 
+def window_gains(inst: Instance, windows: list[list[int]], k: int) -> np.ndarray:
+    """[W_k] float64: what observing each window of orbit k adds to the objective, the other
+    orbits fixed (w_i f_i p_i^k: the subproblem's profit times the window's p)."""
+    orbit = inst.orbits[k]
+    return inst.profit[orbit.task] * outside_failure(inst, windows, k)[orbit.task] * orbit.p
+
+
 def orbit_subproblem(inst: Instance, windows: list[list[int]], k: int, name: str) -> Instance:
     """Orbit k of `inst` alone, each task's profit times its outside failure probability."""
     return Instance(name=name, profit=inst.profit * outside_failure(inst, windows, k), orbits=(inst.orbits[k],), source=inst.source)

@@ -111,6 +111,23 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="mean value and seconds of solve output folders (summary.csv)")
     report.add_argument("folders", nargs="+", type=Path)
 
+    imp = sub.add_parser("import-eosp", help="ONERA benchmark file (.pb) -> jaxsat.instance.v1 (one-shot requests)")
+    imp.add_argument("file", type=Path, help="an EOSP .pb file (format: docs/onera.md)")
+    imp.add_argument("--out", type=Path, required=True, help="the instance file to write")
+    imp.add_argument("--name", help="instance name (default: the file name without .pb)")
+    imp.add_argument("--profit", default="1", help="every task's profit: a number > 0 (default 1), or 'duration' (seconds)")
+    imp.add_argument("--period", type=float, metavar="SECONDS", help="orbital period (default: estimated from the passes)")
+    imp.add_argument("--altitude", type=float, metavar="KM", help="satellite altitude (default: from the period by Kepler)")
+    imp.add_argument("--slew-rate", type=float, dest="slew_rate", metavar="DEG_S", help="attitude slew rate (default 3)")
+    imp.add_argument("--settle", type=float, metavar="SECONDS", help="settle time after every slew (default 5)")
+    imp.add_argument("--slew-energy", type=float, dest="slew_energy", metavar="PER_DEG", help="energy per degree slewed (default 0.1)")
+    imp.add_argument("--memory-capacity", type=float, dest="memory_capacity", help="per revolution (default 600)")
+    imp.add_argument("--memory-rate", type=float, dest="memory_rate", help="per observed second (default 1)")
+    imp.add_argument("--energy-capacity", type=float, dest="energy_capacity", help="per revolution (default 500)")
+    imp.add_argument("--energy-rate", type=float, dest="energy_rate", help="per observed second (default 1)")
+    imp.add_argument("--keep-zero-score", action="store_true", dest="keep_zero_score",
+                     help="keep windows whose SCORE is 0 (they cannot add expected profit)")
+
     gen = sub.add_parser("generate", help="generate benchmark sets shaped like the paper's")
     gen.add_argument("--set", required=True, dest="set_name", help="orbits-tasks, e.g. 9-10 (see docs/instances.md)")
     gen.add_argument("--count", type=_positive_int, default=10)
@@ -127,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         enable_compilation_cache()
     try:
         return {"solve": cmd_solve, "check": cmd_check, "generate": cmd_generate, "bench": cmd_bench, "report": cmd_report,
-         "exact": cmd_exact, "greedy": cmd_greedy, "experiment": cmd_experiment}[
+         "exact": cmd_exact, "greedy": cmd_greedy, "experiment": cmd_experiment, "import-eosp": cmd_import_eosp}[
             args.command
         ](args)
     except InstanceError as e:
@@ -400,6 +417,87 @@ def cmd_report(args) -> int:
     rows = summarize_folders(args.folders)
     print(table(rows, columns=list(rows[0])))
     return 0
+
+
+def cmd_import_eosp(args) -> int:
+    import dataclasses
+    import hashlib
+    import math
+
+    from .instance import parse_instance
+    from .io import AttitudeModel, Budgets, altitude_km, eosp_instance, read_eosp
+    from .report import write_atomic
+
+    def positive(flag: str, value):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise InstanceError("jaxsat import-eosp", flag, f"must be a finite number > 0, got {value}")
+        return value
+
+    def non_negative(flag: str, value):
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise InstanceError("jaxsat import-eosp", flag, f"must be a finite number >= 0, got {value}")
+        return value
+
+    profit = args.profit
+    if profit != "duration":
+        try:
+            profit = positive("--profit", float(profit))
+        except ValueError:
+            raise InstanceError("jaxsat import-eosp", "--profit", f"a number > 0 or 'duration', got {args.profit!r}") from None
+    period = positive("--period", args.period)
+    for flag, value in (("--altitude", args.altitude), ("--slew-rate", args.slew_rate)):
+        positive(flag, value)
+    budgets = Budgets(**{
+        key: non_negative("--" + key.replace("_", "-"), getattr(args, key))
+        for key in ("memory_capacity", "memory_rate", "energy_capacity", "energy_rate")
+        if getattr(args, key) is not None
+    })
+    attitude_options = {
+        key: non_negative(flag, value)
+        for key, flag, value in (("slew_rate_deg_s", "--slew-rate", args.slew_rate), ("settle_s", "--settle", args.settle),
+                                 ("energy_per_degree", "--slew-energy", args.slew_energy), ("altitude_km", "--altitude", args.altitude))
+        if value is not None
+    }
+    eosp = read_eosp(args.file)
+    name = args.name or args.file.name.removesuffix(".pb")
+    attitude = None
+    if attitude_options:
+        if "altitude_km" not in attitude_options:
+            from .io.eosp import ONE_SHOT, estimate_period
+
+            p = period or estimate_period([o for r in eosp.requests if r.kind == ONE_SHOT for o in r.observations])
+            if p is None:
+                raise InstanceError(str(args.file), "$", "cannot estimate the orbital period (no gaps between passes): give --period")
+            attitude_options["altitude_km"] = altitude_km(p)
+        attitude = AttitudeModel(**attitude_options)
+    data, report = eosp_instance(eosp, name, profit=profit, period=period, attitude=attitude, budgets=budgets,
+                                 keep_zero_score=args.keep_zero_score)
+    data["provenance"] = {
+        "importer": "jaxsat import-eosp",
+        "source": args.file.name,
+        "source_sha256": hashlib.sha256(args.file.read_bytes()).hexdigest(),
+        "jaxsat": _jaxsat_version(),
+        "period_s": report.period_s,
+        "attitude": dataclasses.asdict(attitude or AttitudeModel(altitude_km=report.altitude_km)),
+        "budgets": dataclasses.asdict(budgets),
+        "profit": profit,
+        "keep_zero_score": args.keep_zero_score,
+    }
+    parse_instance(data, str(args.out))  # what is written must load: validated before it is written
+    write_atomic(args.out, json.dumps(data, separators=(",", ":"), allow_nan=False) + "\n")
+    for line in report.lines():
+        print(line)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _jaxsat_version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("jaxsat")
+    except metadata.PackageNotFoundError:
+        return "not installed"
 
 
 def cmd_generate(args) -> int:

@@ -25,6 +25,10 @@ FORMAT = "jaxsat.instance.v1"
 MAX_NAME_BYTES = 240  # a file name's limit is 255 bytes; room for the temporary file's prefix and suffix
 
 _TOP_KEYS = {"format", "name", "profit", "orbits"}
+# task_labels: the tasks' names in the source (e.g. "request 17"), for reports; provenance: where an
+# imported instance came from and with which options (an object, kept but not interpreted).
+_TOP_OPTIONAL = {"task_labels", "provenance"}
+_ORBIT_OPTIONAL = {"label"}  # e.g. "sat 3 rev 2" for an imported revolution, for plots
 _ORBIT_KEYS = {
     "memory_capacity",
     "memory_rate",
@@ -63,6 +67,7 @@ class Orbit:
     p: np.ndarray  # [W] float64, probability the observation succeeds (cloud free)
     setup_time: np.ndarray  # [W, W] float64, seconds from end of a to start of b
     slew_energy: np.ndarray  # [W, W] float64, energy of the a -> b slew
+    label: str | None = None  # a name for plots (imported revolutions: "sat 3 rev 2")
 
     @property
     def num_windows(self) -> int:
@@ -83,6 +88,7 @@ class Instance:
     profit: np.ndarray  # [n] float64, > 0
     orbits: tuple[Orbit, ...]  # M orbits in time order
     source: str = "<memory>"  # where it was read from, for messages
+    task_labels: tuple[str, ...] | None = None  # [n] the tasks' names in the source, if it had any
 
     @property
     def num_tasks(self) -> int:
@@ -142,6 +148,14 @@ class _Reader:
             self.fail(path, f"expected an integer, got {_kind(value)} {value!r}")
         return int(value)
 
+    def string(self, value: Any, path: str) -> str:
+        if not isinstance(value, str):
+            self.fail(path, f"expected a string, got {_kind(value)}")
+        return value
+
+    def strings(self, value: Any, path: str) -> list[str]:
+        return [self.string(x, f"{path}[{i}]") for i, x in enumerate(self.array(value, path))]
+
     def array(self, value: Any, path: str) -> list:
         if not isinstance(value, list):
             self.fail(path, f"expected an array, got {_kind(value)}")
@@ -178,7 +192,7 @@ def _kind(value: Any) -> str:
 def parse_instance(data: Any, file: str = "<memory>") -> Instance:
     """Validate parsed JSON `data` and build an `Instance`; raises `InstanceError`."""
     r = _Reader(file)
-    top = r.obj(data, "$", _TOP_KEYS, _TOP_KEYS)
+    top = r.obj(data, "$", _TOP_KEYS | _TOP_OPTIONAL, _TOP_KEYS)
     if top["format"] != FORMAT:
         r.fail("$.format", f"expected {FORMAT!r}, got {top['format']!r}")
     name = top["name"]
@@ -206,11 +220,19 @@ def parse_instance(data: Any, file: str = "<memory>") -> Instance:
     if not orbit_list:
         r.fail("$.orbits", "needs at least one orbit")
     orbits = tuple(_parse_orbit(r, o, f"$.orbits[{k}]", n) for k, o in enumerate(orbit_list))
-    return Instance(name=name, profit=profit, orbits=orbits, source=file)
+    if "provenance" in top and not isinstance(top["provenance"], dict):
+        r.fail("$.provenance", f"expected an object, got {_kind(top['provenance'])}")
+    labels = None
+    if "task_labels" in top:
+        labels = tuple(r.strings(top["task_labels"], "$.task_labels"))
+        if len(labels) != n:
+            r.fail("$.task_labels", f"must have one label per task ({n}), got {len(labels)}")
+    return Instance(name=name, profit=profit, orbits=orbits, source=file, task_labels=labels)
 
 
 def _parse_orbit(r: _Reader, value: Any, path: str, n: int) -> Orbit:
-    o = r.obj(value, path, _ORBIT_KEYS, _ORBIT_KEYS)
+    o = r.obj(value, path, _ORBIT_KEYS | _ORBIT_OPTIONAL, _ORBIT_KEYS)
+    label = r.string(o["label"], f"{path}.label") if "label" in o else None
     budgets = {k: r.number(o[k], f"{path}.{k}", minimum=0.0) for k in sorted(_ORBIT_KEYS - {"windows", "setup_time", "slew_energy"})}
     windows = r.array(o["windows"], f"{path}.windows")
     size = len(windows)
@@ -260,6 +282,7 @@ def _parse_orbit(r: _Reader, value: Any, path: str, n: int) -> Orbit:
         p=p,
         setup_time=setup_time,
         slew_energy=slew_energy,
+        label=label,
         **budgets,
     )
 
@@ -299,7 +322,8 @@ def instance_to_json(inst: Instance) -> dict:
                 w["duration"] = float(o.duration[j])
             windows.append(w)
         orbits.append(
-            {
+            ({"label": o.label} if o.label is not None else {})
+            | {
                 "memory_capacity": o.memory_capacity,
                 "memory_rate": o.memory_rate,
                 "energy_capacity": o.energy_capacity,
@@ -309,4 +333,7 @@ def instance_to_json(inst: Instance) -> dict:
                 "slew_energy": o.slew_energy.tolist(),
             }
         )
-    return {"format": FORMAT, "name": inst.name, "profit": inst.profit.tolist(), "orbits": orbits}
+    out = {"format": FORMAT, "name": inst.name, "profit": inst.profit.tolist()}
+    if inst.task_labels is not None:
+        out["task_labels"] = list(inst.task_labels)
+    return out | {"orbits": orbits}

@@ -1,4 +1,4 @@
-"""The `jaxsat` command: solve, check, generate, bench, exact, greedy, experiment, report.
+"""The `jaxsat` command: solve, check, simulate, plot, generate, import-eosp, bench, exact, greedy, experiment, report.
 
 Exit codes: 0 success; 1 a schedule failed `check`, or an experiment cell failed; 2 bad input (file, field and reason on one line,
 nothing written).
@@ -128,6 +128,22 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("--keep-zero-score", action="store_true", dest="keep_zero_score",
                      help="keep windows whose SCORE is 0 (they cannot add expected profit)")
 
+    sim = sub.add_parser("simulate", help="Monte Carlo cloud realisations of a schedule: spread of the realised profit")
+    sim.add_argument("schedule", type=Path)
+    sim.add_argument("--instance", type=Path, required=True)
+    sim.add_argument("--draws", type=_positive_int, default=10000)
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--plot", type=Path, metavar="PNG", help="also write the histogram of realised profit")
+    sim.add_argument("--out", type=Path, metavar="JSON", help="also write every number (per task too) as JSON")
+    sim.add_argument("--tasks", type=int, default=20, metavar="N",
+                     help="print the N tasks least likely to be seen among those observed (default 20; -1: all)")
+
+    plot = sub.add_parser("plot", help="Gantt chart of a schedule (needs matplotlib)")
+    plot.add_argument("schedule", type=Path)
+    plot.add_argument("--instance", type=Path, required=True)
+    plot.add_argument("--out", type=Path, required=True, metavar="PNG")
+    plot.add_argument("--orbits", metavar="A:B", help="only orbits A..B-1 (Python slice, e.g. 0:16)")
+
     gen = sub.add_parser("generate", help="generate benchmark sets shaped like the paper's")
     gen.add_argument("--set", required=True, dest="set_name", help="orbits-tasks, e.g. 9-10 (see docs/instances.md)")
     gen.add_argument("--count", type=_positive_int, default=10)
@@ -144,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
         enable_compilation_cache()
     try:
         return {"solve": cmd_solve, "check": cmd_check, "generate": cmd_generate, "bench": cmd_bench, "report": cmd_report,
-         "exact": cmd_exact, "greedy": cmd_greedy, "experiment": cmd_experiment, "import-eosp": cmd_import_eosp}[
+         "exact": cmd_exact, "greedy": cmd_greedy, "experiment": cmd_experiment, "import-eosp": cmd_import_eosp,
+         "simulate": cmd_simulate, "plot": cmd_plot}[
             args.command
         ](args)
     except InstanceError as e:
@@ -416,6 +433,111 @@ def cmd_report(args) -> int:
 
     rows = summarize_folders(args.folders)
     print(table(rows, columns=list(rows[0])))
+    return 0
+
+
+def load_checked(instance_path: Path, schedule_path: Path):
+    """(instance, schedule document) after the checker passed it; None after printing violations."""
+    from .check import check_schedule, load_schedule
+    from .instance import load_instance
+
+    inst = load_instance(instance_path)
+    schedule = load_schedule(schedule_path)
+    report = check_schedule(inst, schedule)
+    if not report.feasible:
+        for line in report.violations:
+            print(f"violation: {line}")
+        print(f"{schedule_path}: INFEASIBLE ({len(report.violations)} violations): refusing to use it")
+        return None
+    return inst, schedule
+
+
+def require_matplotlib(command: str) -> None:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise InstanceError(f"jaxsat {command}", "matplotlib", "needs matplotlib: pip install 'jaxsat[plot]'") from None
+
+
+def cmd_simulate(args) -> int:
+    if not 0 <= args.seed < 2**32:
+        raise InstanceError("jaxsat simulate", "--seed", f"must be an integer in 0..2^32-1, got {args.seed}")
+    if args.plot is not None:
+        require_matplotlib("simulate")
+    loaded = load_checked(args.instance, args.schedule)
+    if loaded is None:
+        return 1
+    inst, schedule = loaded
+    from .clouds import simulate
+    from .provenance import runtime_info
+    from .report import write_json
+
+    r = simulate(inst, schedule, args.draws, args.seed)
+    q = r.quantiles()
+    z = (r.mean - r.expected_value) / r.standard_error if r.standard_error > 0 else 0.0
+    print(f"{args.schedule}: {int(r.observations.sum())} observations of {int((r.observations > 0).sum())} tasks; "
+          f"expected value {r.expected_value:.6f}")
+    print(f"{r.draws} cloud draws (seed {r.seed}): mean realised profit {r.mean:.6f} "
+          f"(standard error {r.standard_error:.6f}; {z:+.2f} standard errors from the expected value)")
+    print(f"standard deviation {r.std:.6f}; quantiles 5% {q[0.05]:g}, 50% {q[0.5]:g}, 95% {q[0.95]:g}")
+    label = (lambda i: inst.task_labels[i]) if inst.task_labels else (lambda i: f"task {i}")
+    observed = [i for i in range(inst.num_tasks) if r.observations[i] > 0]
+    observed.sort(key=lambda i: (r.seen_probability[i], i))
+    shown = observed if args.tasks < 0 else observed[: args.tasks]
+    if shown:
+        print(f"P(seen) per task ({'all' if len(shown) == len(observed) else f'the {len(shown)} least likely of {len(observed)}'}"
+              f" observed tasks; {inst.num_tasks - len(observed)} tasks not observed):")
+        width = max(len(label(i)) for i in shown)
+        print(f"  {'task':<{width}}  {'profit':>8}  {'obs':>3}  {'drawn':>7}  {'exact':>7}")
+        for i in shown:
+            print(f"  {label(i):<{width}}  {inst.profit[i]:>8g}  {r.observations[i]:>3d}  {r.seen_rate[i]:>7.4f}  {r.seen_probability[i]:>7.4f}")
+    if args.out is not None:
+        write_json(args.out, {
+            "format": "jaxsat.simulation.v1",
+            "instance": inst.name,
+            "schedule": str(args.schedule),
+            "draws": r.draws,
+            "seed": r.seed,
+            "expected_value": r.expected_value,
+            "mean": r.mean,
+            "std": r.std,
+            "standard_error": r.standard_error,
+            "quantiles": {f"{k:g}": v for k, v in q.items()},
+            "tasks": [
+                {"task": i, "label": label(i), "profit": float(inst.profit[i]), "observations": int(r.observations[i]),
+                 "seen_rate": float(r.seen_rate[i]), "seen_probability": float(r.seen_probability[i])}
+                for i in range(inst.num_tasks)
+            ],
+            "runtime": runtime_info(),
+        })
+        print(f"wrote {args.out}")
+    if args.plot is not None:
+        from .viz import plot_histogram
+
+        plot_histogram(r, args.plot, f"{inst.name}: realised profit over {r.draws} cloud draws")
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    require_matplotlib("plot")
+    loaded = load_checked(args.instance, args.schedule)
+    if loaded is None:
+        return 1
+    inst, schedule = loaded
+    orbits = None
+    if args.orbits is not None:
+        try:
+            a, b = (int(x) if x else None for x in args.orbits.split(":"))
+        except ValueError:
+            raise InstanceError("jaxsat plot", "--orbits", f"expected A:B (e.g. 0:16), got {args.orbits!r}") from None
+        orbits = range(inst.num_orbits)[slice(a, b)]
+        if not orbits:
+            raise InstanceError("jaxsat plot", "--orbits", f"{args.orbits!r} selects no orbit of {inst.num_orbits}")
+    from .viz import plot_gantt
+
+    plot_gantt(inst, schedule, args.out, orbits)
+    print(f"wrote {args.out}")
     return 0
 
 

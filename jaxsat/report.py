@@ -23,13 +23,13 @@ def _umask() -> int:
     return mask
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write `text` to `path` through a temporary file and a rename: never a half-written file.
-    The file gets the usual mode (0666 less the umask), not the temporary file's 0600."""
+def write_atomic(path: Path, text: str | bytes) -> None:
+    """Write `text` (or bytes, e.g. a PNG) to `path` through a temporary file and a rename: never a
+    half-written file. The file gets the usual mode (0666 less the umask), not the temporary 0600."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
+        with os.fdopen(fd, "wb" if isinstance(text, bytes) else "w", **({} if isinstance(text, bytes) else {"encoding": "utf-8"})) as f:
             f.write(text)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)

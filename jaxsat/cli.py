@@ -93,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     exact.add_argument("--model", choices=("auto", "sets", "circuit"), default="auto",
                        help="orbit model: enumerated window sets (tight; small orbits) or a circuit (any size); auto picks")
     exact.add_argument("--seed", type=int, default=0)
+    exact.add_argument("--hint", type=Path, metavar="SCHEDULE",
+                       help="a checked schedule (e.g. greedy's) that CP-SAT tries first: it starts from that value")
     exact.add_argument("--out", type=Path, required=True, help="schedule file to write")
 
     greedy = sub.add_parser("greedy", help="greedy insertion baseline (see jaxsat/greedy.py)")
@@ -389,14 +391,23 @@ def cmd_exact(args) -> int:
     inst = load_instance(args.instance)
     if args.out.is_dir():
         raise InstanceError(str(args.out), "--out", "is a folder; give the schedule file to write")
+    hint = None
+    if args.hint is not None:
+        loaded = load_checked(args.instance, args.hint)
+        if loaded is None:
+            return 1
+        hint = [[obs["window"] for obs in seq] for seq in loaded[1]["orbits"]]
     try:
         r = solve_exact(inst, time_limit=args.time_limit, seed=args.seed, workers=args.workers,
-                        deterministic=args.deterministic, model_kind=args.model)
+                        deterministic=args.deterministic, model_kind=args.model, hint=hint)
     except ValueError as e:  # --model sets on an orbit too dense to enumerate
         raise InstanceError(str(args.instance), "--model", str(e)) from None
     write_json(args.out, r.document)
     note = f" (relaxed objective for {len(r.relaxed_tasks)} tasks: bound only)" if r.relaxed_tasks else ""
-    print(f"{inst.name}: status {r.status}, value {r.value:.6f}, best bound {r.bound:.6f}, {r.seconds:.2f} s, {r.model} model{note}")
+    if r.status == "UNKNOWN":
+        note += f"; no solution within {args.time_limit:g} s: the schedule written is empty"
+    bound = f"{r.bound:.6f}" if r.bound == r.bound else "none"
+    print(f"{inst.name}: status {r.status}, value {r.value:.6f}, best bound {bound}, {r.seconds:.2f} s, {r.model} model{note}")
     print(f"checked schedule written to {args.out}")
     return 0
 

@@ -81,7 +81,7 @@ class ExactResult:
     document: dict  # checked jaxsat.schedule.v1 document
     status: str  # OPTIMAL, FEASIBLE, INFEASIBLE, UNKNOWN, MODEL_INVALID
     value: float  # the checker's value of the schedule
-    bound: float  # CP-SAT's best bound on the (possibly relaxed) objective
+    bound: float  # CP-SAT's best bound on the (possibly relaxed) objective; NaN when it found no solution
     seconds: float
     relaxed_tasks: list[int] = field(default_factory=list)
     model: str = "circuit"  # which orbit model was used: "sets" or "circuit"
@@ -98,9 +98,11 @@ def solve_exact(
     max_subset_orbits: int = 10,
     model_kind: str = "auto",
     max_sets: int = 20_000,
+    hint: list[list[int]] | None = None,
 ) -> ExactResult:
     """Solve `inst`; `model_kind` is "auto" (sets where every orbit enumerates within `max_sets`,
-    else circuit), "sets" (error if it does not fit) or "circuit"."""
+    else circuit), "sets" (error if it does not fit) or "circuit". `hint`: a feasible schedule's
+    window sequences per orbit (e.g. greedy's), given to CP-SAT as its first solution to try."""
     from ortools.sat.python import cp_model
 
     if model_kind not in ("auto", "sets", "circuit"):
@@ -154,6 +156,13 @@ def solve_exact(
             model.Add(z <= sum(round(w * pk * value_scale) * chosen[kj] for pk, kj in zip(p, windows)))
             objective.append((1, z))
     model.Maximize(sum(c * v for c, v in objective))
+    if hint is not None:
+        if window_sets is None:
+            for arcs, seq in zip(arcs_of, hint):
+                _hint_circuit(model, arcs, seq)
+        else:
+            for picks, seq in zip(picks_of, hint):
+                _hint_sets(model, picks, seq)
 
     solver = cp_model.CpSolver()
     params = solver.parameters
@@ -189,7 +198,7 @@ def solve_exact(
         "window_sets": sum(len(ws) for ws in window_sets) if window_sets is not None else None,
         "status": status,
         "objective": solver.ObjectiveValue() / value_scale if code in (cp_model.OPTIMAL, cp_model.FEASIBLE) else None,
-        "best_bound": bound,
+        "best_bound": bound if np.isfinite(bound) else None,  # strict JSON: no NaN
         "relaxed_tasks": relaxed,
         "time_limit": time_limit,
         "deterministic_time": deterministic,
@@ -308,6 +317,28 @@ def _orbit_circuit(model, o, k: int, scale: float, chosen: dict) -> dict:
         <= _down(o.energy_capacity, scale)
     )
     return arcs
+
+
+def _hint_circuit(model, arcs: dict, seq: list[int]) -> None:
+    """Hint the orbit's circuit to follow `seq` (window indices in order); every other arc off."""
+    if not arcs:
+        return
+    nodes = [0] + [j + 1 for j in seq] + [0]
+    on = set(zip(nodes, nodes[1:])) if seq else {(0, 0)}
+    on |= {(a, a) for (a, b) in arcs if a == b and a != 0 and a - 1 not in seq}
+    for key, lit in arcs.items():
+        model.AddHint(lit, key in on)
+
+
+def _hint_sets(model, picks: list, seq: list[int]) -> None:
+    """Hint the smallest enumerated window set holding every window of `seq` (sets are maximal, so
+    one exists for any feasible sequence)."""
+    wanted = set(seq)
+    holding = [(len(s), n) for n, (s, _) in enumerate(picks) if wanted <= set(s)]
+    if holding:
+        best = min(holding)[1]
+        for n, (_, lit) in enumerate(picks):
+            model.AddHint(lit, n == best)
 
 
 def _orbit_order(solver, arcs: dict) -> list[int]:

@@ -2,8 +2,8 @@
 
 For each file: import it (`jaxsat import-eosp`, default options), then greedy, the default pipeline
 with the max and the avg variant under `--time-limit T`, the paper's configurations under the same
-limit, and CP-SAT (`jaxsat exact`) given the wall time the default max solve took (its compile
-included), so no solver gets more time than the pipeline had. Each solver runs as its own `jaxsat`
+limit, and CP-SAT (`jaxsat exact`, 2 workers, plain and hinted with the greedy schedule) given the wall
+time the default max solve took (its compile included) as its limit (CP-SAT's model building comes on top). Each solver runs as its own `jaxsat`
 process; seconds are that process' wall time. Rows go to a JSONL file, the Markdown table to stdout.
 
 Usage: python scripts/bench_onera.py --eosp ../shared/eosp --sizes 50 250 500 1000 --limit 30 \
@@ -75,10 +75,13 @@ def main() -> None:
             budget = found["jaxsat max"]["seconds"]
             out = a.work / f"exact-{size}.schedule.json"
             try:
-                seconds, printed = run(["exact", str(inst), "--time-limit", f"{budget:.1f}", "--workers", "2", "--out", str(out)])
-                status = printed.split("status ")[1].split(",")[0]
-                bound = float(printed.split("best bound ")[1].split(",")[0])
-                record("CP-SAT (equal wall)", seconds, schedule_value(out), f"{status}, bound {bound:.4f}")
+                greedy_schedule = a.work / f"greedy-{size}" / f"onera-{size}.schedule.json"
+                for solver, extra in (("CP-SAT (equal wall)", []), ("CP-SAT hinted by greedy", ["--hint", str(greedy_schedule)])):
+                    seconds, printed = run(["exact", str(inst), "--time-limit", f"{budget:.1f}", "--workers", "2",
+                                            "--out", str(out), *extra])
+                    status = printed.split("status ")[1].split(",")[0]
+                    bound = printed.split("best bound ")[1].split(",")[0]
+                    record(solver, seconds, schedule_value(out), f"{status}, bound {bound}")
             except RuntimeError as e:
                 record("CP-SAT (equal wall)", float("nan"), float("nan"), str(e).splitlines()[-1][:120])
     print(f"| requests | solver | value | vs greedy | seconds | note |\n|---|---|---|---|---|---|")

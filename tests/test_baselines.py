@@ -116,3 +116,25 @@ def test_greedy_stopped_early_is_feasible_and_shorter():
     cut, stopped = greedy_until(inst, 0.0)  # a deadline already past: nothing inserted
     assert complete and not stopped and all(seq == [] for seq in cut)
     assert solve_greedy(inst).report.value > 0 and sum(map(len, full)) > 0
+
+
+def test_exact_without_a_solution_writes_strict_json(tmp_path, capsys):
+    """CP-SAT stopped before its first solution: an empty checked schedule, bound null (no NaN)."""
+    inst = generate_instance("9-60", 0, 0)
+    r = solve_exact(inst, time_limit=1e-9, deterministic=True, model_kind="circuit")
+    assert r.status == "UNKNOWN" and r.value == 0.0
+    text = json.dumps(r.document, allow_nan=False)
+    assert json.loads(text)["solver"]["best_bound"] is None
+    assert check_schedule(inst, r.document).feasible
+
+
+@pytest.mark.parametrize("model_kind", ["sets", "circuit"])
+def test_exact_hint_starts_from_the_hinted_value(model_kind):
+    """Hinted with greedy's schedule, CP-SAT stopped early still returns at least greedy's value
+    (on this instance the circuit model finds 94.5 without it in the same deterministic time)."""
+    inst = generate_instance("9-20", 0, 0)
+    greedy = solve_greedy(inst)
+    hint = [[obs["window"] for obs in seq] for seq in greedy.document["orbits"]]
+    r = solve_exact(inst, time_limit=0.5, deterministic=True, model_kind=model_kind, hint=hint)
+    assert r.value >= greedy.report.value - 1e-9 > 0
+    assert check_schedule(inst, r.document).feasible

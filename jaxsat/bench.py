@@ -4,8 +4,9 @@ Every figure is the median of several timed repetitions after a warm-up call, al
 same process on the same instances, so ratios between them are meaningful on a noisy machine.
 
 - kernel: `batch_rollout_values` from the root of each of K instances, B rollouts each;
-- search: `batched_search` (S simulations x B rollouts on each of K instances), every rollout
-  done inside the select/expand/rollout/backup loop counted;
+- search: the compiled search `solve` runs (S simulations x B rollouts on each of K instances,
+  laid out over the devices as in `solve`), every rollout inside the select/expand/rollout/backup
+  loop counted; per device too, and process CPU time / wall time (about D when every core works);
 - mctx: stock `mctx.search` over the same K instances with a UCT interior selector and, as the
   value of each new node, the mean of B rollouts of the same kernel.
 """
@@ -21,14 +22,16 @@ from typing import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
+from jax.sharding import PartitionSpec
 
 from . import env
 from .instance import Instance
 from .padding import Problem, bucket_shape, pad_instance, stack_problems
 from .provenance import runtime_info
 from .rollout import batch_rollout_values, end_when_stuck
-from .search import SearchConfig, batched_search
-from .solve import instance_key
+from .parallel.layout import AXIS, Layout, choose_layout, pad_rows, shard
+from .search import SearchConfig
+from .solve import compiled_search, instance_key
 
 
 @dataclass
@@ -36,6 +39,12 @@ class Timing:
     first_call_s: float  # compile + first run
     median_s: float
     runs_s: list[float]
+    cpu_s: float = 0.0  # process CPU time over the timed runs (all threads)
+
+    @property
+    def cores_busy(self) -> float:
+        """Process CPU time / wall time over the timed runs: about D when every device's core works."""
+        return self.cpu_s / sum(self.runs_s)
 
 
 def time_calls(fn: Callable, make_args: Callable[[int], tuple], repeats: int) -> Timing:
@@ -43,20 +52,32 @@ def time_calls(fn: Callable, make_args: Callable[[int], tuple], repeats: int) ->
     t0 = time.perf_counter()
     jax.block_until_ready(fn(*make_args(0)))
     first = time.perf_counter() - t0
-    runs = []
+    runs, cpu = [], 0.0
     for r in range(1, repeats + 1):
         args = jax.block_until_ready(make_args(r))
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         jax.block_until_ready(fn(*args))
         runs.append(time.perf_counter() - t0)
-    return Timing(first, statistics.median(runs), runs)
+        cpu += time.process_time() - c0
+    return Timing(first, statistics.median(runs), runs, cpu)
 
 
-def _kernel(problems: Problem, keys, batch_rollouts: int, policy: str):
-    def one(problem, key):
-        return batch_rollout_values(problem, env.init(problem), jax.random.split(key, batch_rollouts), policy)
+def _kernel(problems: Problem, lane_keys, policy: str):
+    """[K, B] rollout values from each instance's root; lane_keys [K, B, 2]."""
 
-    return jax.vmap(one)(problems, keys)
+    def one(problem, keys):
+        return batch_rollout_values(problem, env.init(problem), keys, policy)
+
+    return jax.vmap(one)(problems, lane_keys)
+
+
+def kernel_over_devices(devices: int, policy: str):
+    """`_kernel` with the lane axis split over `devices` (problems replicated)."""
+    if devices == 1:
+        return jax.jit(partial(_kernel, policy=policy))
+    layout = Layout(devices, "lanes", 0)
+    lanes = PartitionSpec(None, AXIS)
+    return jax.jit(shard(layout, partial(_kernel, policy=policy), (PartitionSpec(), lanes), lanes))
 
 
 def mctx_search(problems: Problem, keys, config: SearchConfig):
@@ -115,8 +136,11 @@ def mctx_search(problems: Problem, keys, config: SearchConfig):
     return tree.node_values[:, 0]
 
 
-def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int = 5, with_mctx: bool = True) -> dict:
-    """Measure the three throughputs on `instances` (one bucket: all padded to the largest shape)."""
+def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int = 5, with_mctx: bool = True,
+              devices: int = 1) -> dict:
+    """Measure the three throughputs on `instances` (one bucket: all padded to the largest shape).
+    The kernel and the full search run on `devices` XLA devices the way `solve` lays them out
+    (parallel/layout.py); stock mctx on one."""
     shape = tuple(max(dims) for dims in zip(*(bucket_shape(i) for i in instances)))
     problems = stack_problems([pad_instance(i, shape) for i in instances])
     k, b, s = len(instances), config.batch_rollouts, config.simulations
@@ -125,12 +149,30 @@ def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int 
     def keys_for(rep: int):
         return (problems, jax.vmap(lambda key: jax.random.fold_in(key, rep))(base))
 
-    kernel = time_calls(jax.jit(partial(_kernel, batch_rollouts=b, policy=config.rollout_policy)), keys_for, repeats)
+    lanes_padded = -(-b // devices) * devices  # extra lanes are computed and not counted
 
+    def lane_keys_for(rep: int):
+        problems_, keys = keys_for(rep)
+        return (problems_, jax.vmap(lambda key: jax.random.split(key, lanes_padded))(keys))
+
+    kernel = time_calls(kernel_over_devices(devices, config.rollout_policy), lane_keys_for, repeats)
+
+    layout = choose_layout(k, devices)
+    rows = pad_rows(list(range(k)), layout.padded)
+    padded = stack_problems([pad_instance(instances[i], shape) for i in rows])
     t0 = time.perf_counter()
-    search = jax.jit(partial(batched_search, config=config)).lower(*keys_for(0)).compile()
+    (new_trees, advance), _ = compiled_search(config, padded, base[jnp.array(rows)], layout)
     compile_s = time.perf_counter() - t0
-    full = time_calls(search, keys_for, repeats)
+    c, first, last = jnp.float32(config.c), jnp.int32(0), jnp.int32(s)
+
+    def search(problems_, keys):
+        return advance(problems_, keys, new_trees(problems_), first, last, c)
+
+    def search_args(rep: int):
+        _, keys = keys_for(rep)
+        return (padded, keys[jnp.array(rows)])
+
+    full = time_calls(search, search_args, repeats)
 
     result = {
         "instances": [i.name for i in instances],
@@ -139,8 +181,13 @@ def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int 
         "rollout_policy": config.rollout_policy,
         "simulations": s,
         "repeats": repeats,
+        "devices_used": devices,
+        "layout": layout.mode,
         "rollouts_per_s": k * b / kernel.median_s,
         "search_rollouts_per_s": k * s * b / full.median_s,
+        "search_rollouts_per_s_per_device": k * s * b / full.median_s / devices,
+        "search_cores_busy": full.cores_busy,
+        "kernel_cores_busy": kernel.cores_busy,
         "search_seconds_per_instance": full.median_s / k,
         "compile_s": compile_s,
         "kernel_runs_s": kernel.runs_s,
@@ -169,11 +216,14 @@ def tree_bytes(shape: tuple[int, int, int], simulations: int) -> int:
 
 
 def format_table(r: dict) -> str:
+    d = r["devices_used"]
     rows = [
         ("instances x batch-rollouts", f"{r['bucket']['batch']} x {r['batch_rollouts']}"),
         ("bucket (orbits, windows, tasks)", f"{r['bucket']['orbits']}, {r['bucket']['windows']}, {r['bucket']['tasks']}"),
-        ("kernel rollouts/s", f"{r['rollouts_per_s']:,.0f}"),
-        (f"search rollouts/s ({r['simulations']} sims)", f"{r['search_rollouts_per_s']:,.0f}"),
+        ("devices used (layout)", f"{d} ({r['layout']})"),
+        ("kernel rollouts/s", f"{r['rollouts_per_s']:,.0f}  (CPU time / wall {r['kernel_cores_busy']:.2f})"),
+        (f"search rollouts/s ({r['simulations']} sims)", f"{r['search_rollouts_per_s']:,.0f}  (CPU time / wall {r['search_cores_busy']:.2f})"),
+        ("search rollouts/s per device", f"{r['search_rollouts_per_s_per_device']:,.0f}"),
     ]
     if "mctx_rollouts_per_s" in r:
         rows.append(("stock mctx rollouts/s", f"{r['mctx_rollouts_per_s']:,.0f}"))

@@ -61,6 +61,15 @@ def build_parser() -> argparse.ArgumentParser:
                             "when it was made with the same settings; refuse when the settings changed)")
     solve.add_argument("--max-memory", type=float, dest="max_memory", metavar="GIB",
                        help="refuse runs whose estimated search memory exceeds this (default: 75%% of RAM)")
+    solve.add_argument("--devices", type=int, help="XLA devices (default: one host device per CPU core, or every local GPU); "
+                            "the same seed gives the same schedules on any number")
+    solve.add_argument("--coordinator", metavar="HOST:PORT",
+                       help="multi-process run: the jax.distributed coordinator (process 0 listens there); see docs/scale-out.md")
+    solve.add_argument("--num-processes", type=int, dest="num_processes", metavar="P", help="processes in the run")
+    solve.add_argument("--process-id", type=int, dest="process_id", metavar="I",
+                       help="this process (0..P-1): it solves files I, I+P, I+2P, ...")
+    solve.add_argument("--join-timeout", type=float, dest="join_timeout", default=60.0, metavar="SECONDS",
+                       help="how long a process waits for the coordinator before giving up (default 60)")
     solve.add_argument("--seed", type=int)
     solve.add_argument("--normalize", action="store_true", default=None, help="report value / total profit")
     solve.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
@@ -80,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--c", type=float, default=10.0)
     bench.add_argument("--rollout-policy", dest="rollout_policy", choices=("uniform", "density"), default="density")
     bench.add_argument("--repeats", type=_positive_int, default=5)
+    bench.add_argument("--devices", type=int, help="XLA devices (default: one host device per CPU core, or every local GPU); "
+                            "the same seed gives the same schedules on any number")
     bench.add_argument("--no-mctx", action="store_true", help="skip the stock mctx comparison")
     bench.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     bench.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
@@ -108,6 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--quick", action="store_true", help="apply the config's [quick] overrides (a short run)")
     experiment.add_argument("--resume", action="store_true",
                             help="continue an interrupted run: keep the cells OUT/cells.csv already holds")
+    experiment.add_argument("--devices", type=int, help="XLA devices (default: one host device per CPU core, or every local GPU); "
+                            "the same seed gives the same schedules on any number")
     experiment.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
 
     report = sub.add_parser("report", help="mean value and seconds of solve output folders (summary.csv)")
@@ -174,6 +187,16 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
 
 
+def start_devices(command: str, requested: int | None) -> int:
+    """Fix the XLA device count before JAX's backend starts (parallel/devices.py)."""
+    from .parallel import DeviceError, configure
+
+    try:
+        return configure(requested)
+    except DeviceError as e:
+        raise InstanceError(f"jaxsat {command}", "--devices", str(e)) from None
+
+
 def resolve_settings(args) -> dict:
     """Built-in defaults < --config FILE < flags; every flag is validated like a config key."""
     from .config import DEFAULTS, load_config, validate_setting
@@ -238,10 +261,10 @@ def load_all(files: list[Path], out: Path):
     return instances
 
 
-def write_results(results, out: Path, normalize: bool, extra_solver: dict, reused: int = 0) -> None:
-    """Write every checked schedule, then summary.csv rebuilt from all the schedule files in `out`
-    (earlier runs' included), and print this run's table."""
-    from .report import folder_summary_rows, summary_csv, table, write_atomic, write_json
+def write_results(results, out: Path, normalize: bool, extra_solver: dict, reused: int = 0, summary: bool = True) -> None:
+    """Write every checked schedule, then (with `summary`) summary.csv rebuilt from all the schedule
+    files in `out` (earlier runs' included), and print this run's table."""
+    from .report import folder_summary_rows, rebuild_summary, table, write_json
 
     for number, r in enumerate(results, 1):
         r.document["solver"]["config"] = extra_solver
@@ -249,8 +272,7 @@ def write_results(results, out: Path, normalize: bool, extra_solver: dict, reuse
             r.document["normalized_value"] = r.report.value / float(r.instance.profit.sum())
         write_json(out / f"{r.instance.name}.schedule.json", r.document)
         INTERRUPT_NOTE[0] = f"{reused + number} schedule(s) in {out}/ are finished; re-run the same command for the rest"
-    rows = folder_summary_rows(out)
-    write_atomic(out / "summary.csv", summary_csv(rows))
+    rows = rebuild_summary(out) if summary else folder_summary_rows(out)
     if results:  # this run's rows, in input order, read back from the files just written
         by_name = {row["instance"]: row for row in rows}
         print(table([by_name[r.instance.name] for r in results]))
@@ -274,7 +296,8 @@ def reusable(instances, out: Path, settings: dict, force: bool):
         except (OSError, ValueError, KeyError, TypeError):
             todo.append(inst)  # not one of ours, or damaged: solve again and replace it
             continue
-        changed = sorted(k for k in settings if k not in ("normalize",) and before.get(k) != settings[k])
+        # devices: a layout, never a result (the same seed gives the same schedules on any number)
+        changed = sorted(k for k in settings if k not in ("normalize", "devices") and before.get(k) != settings[k])
         if changed:
             k = changed[0]
             raise InstanceError(str(path), f"solver.config.{k}",
@@ -287,10 +310,29 @@ def reusable(instances, out: Path, settings: dict, force: bool):
 
 
 def cmd_solve(args) -> int:
+    from .parallel.processes import ProcessError, barrier, join, leave, parse_group, share
+
     settings = resolve_settings(args)
+    try:
+        group = parse_group(args.coordinator, args.num_processes, args.process_id)
+    except ProcessError as e:
+        raise InstanceError("jaxsat solve", e.flag, str(e)) from None
     instances = load_all(args.files, args.out)
     search_config(settings)  # a bad combination is refused before anything runs
+    try:
+        join(group, timeout_s=max(1, int(round(args.join_timeout))))  # before the backend starts
+    except ProcessError as e:
+        raise InstanceError("jaxsat solve", e.flag, str(e)) from None
+    settings["devices"] = start_devices("solve", settings["devices"])
+    try:
+        return _solve_share(args, settings, share(instances, group), group, barrier)
+    finally:
+        leave(group)
 
+
+def _solve_share(args, settings: dict, instances, group, barrier) -> int:
+    """Solve this process' share of the files and write them (process 0 writes the summary after
+    every process has written its schedules)."""
     from .memory import check_memory
     from .pipeline import solve_instances
     from .report import remove_stale_temporaries
@@ -305,7 +347,15 @@ def cmd_solve(args) -> int:
         results = solve_instances(todo, settings, progress) if todo else []
     finally:
         progress.close()
-    write_results(results, args.out, settings["normalize"], {**settings, "config_file": str(args.config) if args.config else None}, reused)
+    extra = {**settings, "config_file": str(args.config) if args.config else None}
+    if group.distributed:
+        extra["processes"] = {"count": group.count, "index": group.index}
+    write_results(results, args.out, settings["normalize"], extra, reused, summary=not group.distributed)
+    barrier(group, "jaxsat-solve-written")
+    if group.distributed and group.index == 0:
+        from .report import rebuild_summary
+
+        rebuild_summary(args.out)
     compile_s = sum({r.bucket: r.compile_seconds for r in results}.values())
     total = sum(r.seconds for r in results)
     limit = f" of {settings['time_limit']:g} s allowed" if settings["time_limit"] is not None else ""
@@ -370,7 +420,8 @@ def cmd_bench(args) -> int:
         batch_rollouts=args.batch_rollouts,
         rollout_policy=args.rollout_policy,
     )
-    result = run_bench(instances, config, repeats=args.repeats, with_mctx=not args.no_mctx)
+    devices = start_devices("bench", args.devices)
+    result = run_bench(instances, config, repeats=args.repeats, with_mctx=not args.no_mctx, devices=devices)
     print(format_table(result))
     if args.json:
         print(json.dumps(result))
@@ -424,6 +475,7 @@ def cmd_experiment(args) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise InstanceError(str(args.out), "--out", "exists and is not a folder")
     sets = load_sets(cfg)  # every instance file is validated before any cell runs
+    cfg = {**cfg, "devices": start_devices("experiment", args.devices)}  # a layout: the same rows on any number
     INTERRUPT_NOTE[0] = f"{args.out / 'cells.csv'} holds every finished cell; re-run with --resume for the rest"
     failed = run_experiment(cfg, args.out, sets, resume=args.resume)
     if failed:

@@ -26,6 +26,7 @@ DEFAULTS: dict = {
     "improve_batch_rollouts": 128,
     "improve_sweeps": 8,
     "time_limit": None,
+    "devices": None,  # XLA devices: None = one host device per CPU core (jaxsat/parallel/devices.py)
     "seed": 0,
     "normalize": False,
 }
@@ -46,12 +47,13 @@ _TYPES = {
     "improve_batch_rollouts": int,
     "improve_sweeps": int,
     "time_limit": (int, float),
+    "devices": int,
     "seed": int,
     "normalize": bool,
 }
 
 _CHOICES = {"variant": VARIANTS, "rollout_policy": POLICIES, "warm_start": WARM_STARTS, "improve": IMPROVERS}
-_AT_LEAST_ONE = ("simulations", "batch_rollouts", "improve_simulations", "improve_batch_rollouts")
+_AT_LEAST_ONE = ("simulations", "batch_rollouts", "improve_simulations", "improve_batch_rollouts", "devices")
 
 
 class ConfigError(InstanceError):

@@ -332,7 +332,7 @@ def _mcts_rows(cell: Cell, instances: list[Instance], cfg: dict, out: Path) -> l
     config = SearchConfig(
         variant=m.variant, c=m.c, simulations=m.capacity, batch_rollouts=cfg["experiment"]["batch_rollouts"], rollout_policy=m.rollout_policy
     )
-    by_budget = Solver(config, seed=cell.seed).solve_anytime(instances, m.budgets)
+    by_budget = Solver(config, seed=cell.seed, devices=cfg.get("devices", 1)).solve_anytime(instances, m.budgets)
     rows = []
     for budget, results in by_budget.items():
         for r in results:

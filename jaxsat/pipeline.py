@@ -23,6 +23,7 @@ from .config import search_config
 from .greedy import greedy_until
 from .improve import orbit_ascent
 from .instance import Instance
+from .parallel.devices import resolve as resolve_devices
 from .schedule import checked_document, realize
 from .solve import SolveResult, Solver
 
@@ -37,7 +38,8 @@ WARM_START_SHARE = 0.3
 def solve_instances(instances: Sequence[Instance], settings: dict, progress=None) -> list[SolveResult]:
     """Checked results in input order for resolved `settings` (config.DEFAULTS keys)."""
     limit = settings["time_limit"]
-    solver = Solver(search_config(settings), seed=settings["seed"])
+    devices = resolve_devices(settings.get("devices"))
+    solver = Solver(search_config(settings), seed=settings["seed"], devices=devices)
     warm = settings["warm_start"] == "greedy"
     improve = settings["improve"] == "orbits"
     if not warm and not improve:
@@ -80,6 +82,7 @@ def solve_instances(instances: Sequence[Instance], settings: dict, progress=None
                 commit_every=0,
             ),
             seed=settings["seed"],
+            devices=devices,
             max_sweeps=settings["improve_sweeps"] if limit is None else 1_000_000,
             time_limit=None if limit is None else max(0.0, limit - spent),
             progress=progress,

@@ -126,6 +126,13 @@ def check_output_folder(out: Path, names: Sequence[str]) -> None:
             raise InstanceError(str(out / name), "--out", "is a folder; a result file must be written there")
 
 
+def rebuild_summary(out: Path) -> list[dict]:
+    """Rewrite `out/summary.csv` from every schedule file in `out`; returns its rows."""
+    rows = folder_summary_rows(out)
+    write_atomic(out / "summary.csv", summary_csv(rows))
+    return rows
+
+
 def folder_summary_rows(out: Path) -> list[dict]:
     """summary.csv rows rebuilt from every schedule file in `out` (so a re-run into a folder, or an
     interrupted one, never leaves a summary that disagrees with the files)."""

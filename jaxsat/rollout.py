@@ -29,12 +29,13 @@ from __future__ import annotations
 import chex
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import env
 from .padding import MAX_ACTIONS, Problem
 
-_STEP_MIX = jnp.uint32(0x9E3779B9)
-_ACTION_MIX = jnp.uint32(0x27D4EB2F)
+_STEP_MIX = np.uint32(0x9E3779B9)  # NumPy scalars: importing jaxsat must not start the JAX backend
+_ACTION_MIX = np.uint32(0x27D4EB2F)
 _INDEX_BITS = MAX_ACTIONS - 1  # 0xFFF: low bits that carry the action index
 
 

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 
 from . import env
 from .padding import Problem
+from .parallel.layout import AXIS as LANE_AXIS
 from .rollout import POLICIES, batch_rollout_values, end_when_stuck, reference_rollout_values, rollout
 from .tree import NO_NODE, Tree, add_child, backup, init_tree, node_state, path_actions
 
@@ -46,6 +47,7 @@ class SearchConfig:
     kernel: str = "fast"  # rollout implementation: "fast" or the plain "reference" (same results)
     rollout_policy: str = "density"  # "uniform" (the paper's) or "density" (see rollout.py)
     commit_every: int = 0  # progressive commitment: re-root after this many simulations; 0 = one tree (the paper's)
+    lane_shards: int = 1  # devices each expansion's B lanes are split over (set by the "lanes" layout, parallel/layout.py)
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
@@ -56,6 +58,8 @@ class SearchConfig:
             raise ValueError(f"rollout_policy must be one of {POLICIES}, got {self.rollout_policy!r}")
         if self.simulations < 1 or self.batch_rollouts < 1:
             raise ValueError("simulations and batch_rollouts must be >= 1")
+        if self.lane_shards < 1:
+            raise ValueError(f"lane_shards must be >= 1, got {self.lane_shards!r}")
         if self.commit_every < 0:
             raise ValueError(f"commit_every must be >= 0, got {self.commit_every!r}")
         if not self.c >= 0:
@@ -138,12 +142,26 @@ def simulate(problem: Problem, key: chex.PRNGKey, config: SearchConfig, c: chex.
     leaf = jnp.where(expand, new, node)
 
     lane_keys = jax.random.split(rollout_key, config.batch_rollouts)
-    values = ROLLOUT_KERNELS[config.kernel](problem, node_state(tree, leaf), lane_keys, config.rollout_policy)
+    values = _rollout_values(problem, node_state(tree, leaf), lane_keys, config)
     best = jnp.argmax(values)
     tree = backup(tree, leaf, config.batch_rollouts, jnp.sum(values), values[best], lane_keys[best])
     if config.commit_every and config.variant != "rollout":
         tree = commit(tree, config, due=(sim + 1) % config.commit_every == 0)
     return tree
+
+
+def _rollout_values(problem: Problem, state, lane_keys: chex.Array, config: SearchConfig) -> chex.Array:
+    """[B] rollout values from `state`. Split over `config.lane_shards` devices, each runs its
+    ceil(B / D) lanes (the last lane repeated as padding) and an all_gather returns all B in lane
+    order, so the values, and everything computed from them, equal the one-device ones."""
+    kernel = ROLLOUT_KERNELS[config.kernel]
+    if config.lane_shards == 1:
+        return kernel(problem, state, lane_keys, config.rollout_policy)
+    b = lane_keys.shape[0]
+    per = -(-b // config.lane_shards)
+    lanes = jax.lax.axis_index(LANE_AXIS) * per + jnp.arange(per)
+    local = kernel(problem, state, lane_keys[jnp.minimum(lanes, b - 1)], config.rollout_policy)
+    return jax.lax.all_gather(local, LANE_AXIS, tiled=True)[:b]
 
 
 def commit(tree: Tree, config: SearchConfig, due: chex.Array) -> Tree:

@@ -17,10 +17,12 @@ from typing import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import PartitionSpec
 
 from .check import CheckReport
 from .instance import Instance
 from .padding import group_by_bucket, pad_instance, stack_problems
+from .parallel.layout import Layout, choose_layout, pad_rows, shard
 from .provenance import runtime_info
 from .schedule import checked_document, decode_actions, plan_value, realize
 from .search import SearchConfig, batched_advance, new_tree
@@ -51,22 +53,26 @@ class SolveResult:
 _EXECUTABLES: dict = {}
 
 
-def compiled_search(config: SearchConfig, problems, keys):
+def compiled_search(config: SearchConfig, problems, keys, layout: Layout | None = None):
     """((new trees, advance), compile seconds; 0 when reused) for these shapes.
 
     new_trees(problems) -> [K] empty trees; advance(problems, keys, trees, start, stop, c) ->
-    (trees, SearchOutput) after simulations start..stop-1 (see search.batched_advance)."""
-    static = dataclasses.replace(config, c=0.0)
-    signature = (static, problems.task.shape, problems.profit.shape)
+    (trees, SearchOutput) after simulations start..stop-1 (see search.batched_advance). With a
+    multi-device `layout` both run under shard_map (parallel/layout.py); K is already padded."""
+    layout = layout or choose_layout(problems.task.shape[0], 1)
+    static = dataclasses.replace(config, c=0.0, lane_shards=layout.lane_shards)
+    signature = (static, problems.task.shape, problems.profit.shape, layout)
     if signature in _EXECUTABLES:
         return _EXECUTABLES[signature], 0.0
     t0 = time.perf_counter()
-    make_trees = jax.vmap(partial(new_tree, config=static))
+    batch, whole = layout.batch_spec, PartitionSpec()
+    make_trees = shard(layout, jax.vmap(partial(new_tree, config=static)), batch, batch)
     new_trees = jax.jit(make_trees).lower(problems).compile()
     trees = jax.eval_shape(make_trees, problems)
     scalar = jax.ShapeDtypeStruct((), jnp.int32)
+    step = shard(layout, partial(batched_advance, config=static), (batch, batch, batch, whole, whole, whole), (batch, batch))
     advance = (
-        jax.jit(partial(batched_advance, config=static))
+        jax.jit(step)
         .lower(problems, keys, trees, scalar, scalar, jax.ShapeDtypeStruct((), jnp.float32))
         .compile()
     )
@@ -93,6 +99,9 @@ class Solver:
     # With `shape`, every instance is padded to that one bucket (M, W, N) instead of its own, so
     # callers that solve changing sets of similar instances (improve.orbit_ascent) compile once.
     shape: tuple[int, int, int] | None = None
+    # XLA devices each bucket's search is laid out over (parallel/layout.py); the same seed gives
+    # the same schedules for any number.
+    devices: int = 1
 
     def _groups(self, instances: Sequence[Instance]) -> dict:
         return {self.shape: list(range(len(instances)))} if self.shape else group_by_bucket(instances)
@@ -147,10 +156,10 @@ class Solver:
                 done = stop
                 if progress is not None:
                     progress(bucket=number, buckets=len(groups), instances=len(members), simulations=done,
-                             best=float(np.mean(np.asarray(out.incumbent_value))), elapsed=spent + now - t0,
+                             best=float(np.mean(np.asarray(out.incumbent_value)[: len(members)])), elapsed=spent + now - t0,
                              limit=time_limit, rollouts=done * self.config.batch_rollouts * len(members))
                 remaining = t0 + share - now
-                if done >= self.config.simulations or remaining <= 0 or bool(np.all(np.asarray(out.finished))):
+                if done >= self.config.simulations or remaining <= 0 or bool(np.all(np.asarray(out.finished)[: len(members)])):
                     break
                 # Chunks of at most ~0.25 s and never past the deadline: the limit is kept within a
                 # chunk's time, and reading the clock costs one host round trip per chunk.
@@ -162,10 +171,13 @@ class Solver:
         return results
 
     def _compiled_bucket(self, instances: Sequence[Instance], bucket, members: list[int]):
-        """(problems, keys, (new_trees, advance), compile seconds) of one bucket's members."""
-        problems = stack_problems([pad_instance(instances[i], bucket) for i in members])
-        keys = jnp.stack([instance_key(self.seed, instances[i].name) for i in members])
-        return (problems, keys, *compiled_search(self.config, problems, keys))
+        """(problems, keys, (new_trees, advance), compile seconds) of one bucket's members (rows
+        beyond len(members) are padding for the device layout, never read)."""
+        layout = choose_layout(len(members), self.devices)
+        rows = pad_rows(members, layout.padded)
+        problems = stack_problems([pad_instance(instances[i], bucket) for i in rows])
+        keys = jnp.stack([instance_key(self.seed, instances[i].name) for i in rows])
+        return (problems, keys, *compiled_search(self.config, problems, keys, layout))
 
     def _finish_bucket(self, results: list, instances, members: list[int], out, bucket, seconds: float, compile_s: float,
                        simulations: int, time_limit: float | None = None) -> None:
@@ -207,6 +219,7 @@ class Solver:
             "tree_nodes": int(out.nodes),
             "tree_max_depth": int(out.max_depth),
             "bucket": {"orbits": bucket[0], "windows": bucket[1], "tasks": bucket[2], "batch": batch},
+            "devices_used": self.devices,  # ("devices" below lists every device JAX has)
             "times": {"search_seconds": seconds, "compile_seconds": compile_s},
             **runtime_info(),
         }

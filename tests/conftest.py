@@ -19,6 +19,12 @@ FIXTURES = Path(__file__).parent / "fixtures"
 # Commands run in-process enable JAX's persistent cache: keep it out of the user's home.
 os.environ.setdefault("JAXSAT_CACHE_DIR", tempfile.mkdtemp(prefix="jaxsat-test-cache-"))
 
+# Start JAX's backend now, with its one CPU device: in-process CLI calls then keep that device
+# count whatever test runs first (multi-device runs are subprocesses: tests/test_parallel.py).
+import jax  # noqa: E402
+
+jax.devices()
+
 # One small budget shared by most tests, so compiled searches are reused across tests.
 SMALL = SearchConfig(variant="max", c=10.0, simulations=256, batch_rollouts=64)
 

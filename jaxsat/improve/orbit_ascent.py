@@ -101,6 +101,7 @@ def orbit_ascent(
     max_sweeps: int = 8,
     time_limit: float | None = None,
     progress=None,
+    devices: int = 1,
 ) -> list[AscentResult]:
     """Improve each instance's schedule `starts[i]` (window sequences per orbit) by orbit ascent.
 
@@ -121,7 +122,7 @@ def orbit_ascent(
     # A subproblem is padded to its instance's own bucket (one orbit padded to 8): one compile per
     # bucket for the whole run, and an instance gets the same answers alone or in a batch.
     shapes = [(8,) + bucket_shape(inst)[1:] for inst in instances]
-    solvers = {shape: Solver(config, seed=seed, shape=shape) for shape in shapes}
+    solvers = {shape: Solver(config, seed=seed, shape=shape, devices=devices) for shape in shapes}
     sweeps, moves, kicks, simulations = ([0] * len(instances) for _ in range(4))
     idle = [0] * len(instances)
     rngs = [np.random.default_rng([seed, zlib.crc32(inst.name.encode())]) for inst in instances]

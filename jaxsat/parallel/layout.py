@@ -1,0 +1,67 @@
+"""How one bucket's batched search is laid out over D devices.
+
+Two layouts, chosen per bucket from K (its instances) and D:
+- "instances" (K >= D): the K instances are padded to a multiple of D (the last one repeated; its
+  copies are never read) and split over a one-axis `Mesh`; `shard_map` runs the ordinary vmapped
+  search on each device's share, with no communication at all;
+- "lanes" (K < D, e.g. one instance): every device holds the whole (small) batch and its trees,
+  and each expansion's B rollout lanes are split over the devices (`search._rollout_values`);
+  an `all_gather` puts the B values back in lane order on every device, so every tree update is
+  the one a single device makes.
+
+In both, every number a tree sees is computed exactly as on one device (per-instance keys, per-lane
+keys, reductions over the same shapes), so the same seed gives the same schedules on 1 and on D
+devices (tested). D = 1 is the plain path, unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+
+AXIS = "devices"  # the mesh axis; also the collective axis of the lane split
+
+
+@dataclass(frozen=True)
+class Layout:
+    devices: int  # D
+    mode: str  # "single", "instances" or "lanes"
+    padded: int  # batch size after padding (a multiple of D in "instances" mode)
+
+    @property
+    def mesh(self) -> Mesh:
+        return Mesh(np.array(jax.local_devices()[: self.devices]), (AXIS,))
+
+    @property
+    def batch_spec(self) -> PartitionSpec:
+        """Spec of every [K, ...] array: split on K, or replicated."""
+        return PartitionSpec(AXIS) if self.mode == "instances" else PartitionSpec()
+
+    @property
+    def lane_shards(self) -> int:
+        return self.devices if self.mode == "lanes" else 1
+
+
+def choose_layout(instances: int, devices: int) -> Layout:
+    if devices <= 1:
+        return Layout(1, "single", instances)
+    if instances >= devices:
+        return Layout(devices, "instances", -(-instances // devices) * devices)
+    return Layout(devices, "lanes", instances)
+
+
+def pad_rows(rows: list[int], padded: int) -> list[int]:
+    """Member rows padded to `padded` by repeating the last (copies are computed, never read)."""
+    return rows + [rows[-1]] * (padded - len(rows))
+
+
+def shard(layout: Layout, fn, in_specs, out_specs):
+    """`fn` under `shard_map` on the layout's mesh (the identity for "single")."""
+    if layout.mode == "single":
+        return fn
+    # check_vma off: after the lane all_gather, values are replicated although the checker cannot
+    # tell (they depend on axis_index through the lane slice).
+    return jax.shard_map(fn, mesh=layout.mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)

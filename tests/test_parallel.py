@@ -1,0 +1,171 @@
+"""Devices and processes: sharded equals unsharded, two processes equal one, bad options exit 2.
+
+JAX fixes its device count when its backend starts, so every multi-device run is a subprocess
+(with `jax_num_cpu_devices` forced to 2; this works on any CPU, whatever its core count)."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from jaxsat.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+SET_9_10 = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
+
+
+def _python(code: str, timeout: float = 300) -> str:
+    p = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, env=ENV, timeout=timeout)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return p.stdout
+
+
+def test_two_devices_equal_one_schedule_for_schedule():
+    """Both layouts: 3 instances on 2 devices (split, one padded copy) and 1 instance (its B = 45
+    lanes split 23 + 22, the last lane repeated as padding), both variants, both policies."""
+    out = _python(f"""
+        import jax
+        jax.config.update("jax_num_cpu_devices", 2)
+        from jaxsat.generate import generate_instance
+        from jaxsat.search import SearchConfig
+        from jaxsat.solve import Solver
+        insts = [generate_instance("9-10", i, 0) for i in range(3)]
+        for variant, policy in (("max", "uniform"), ("avg", "density")):
+            cfg = SearchConfig(variant=variant, simulations=24, batch_rollouts=45, rollout_policy=policy)
+            for group in (insts, insts[:1]):
+                one = Solver(cfg, seed=3, devices=1).solve(group)
+                two = Solver(cfg, seed=3, devices=2).solve(group)
+                assert [r.document["solver"]["devices_used"] for r in two] == [2] * len(group)
+                for a, b in zip(one, two):
+                    assert a.document["orbits"] == b.document["orbits"], (variant, len(group), a.instance.name)
+                    assert a.report.value == b.report.value and a.winner == b.winner
+                    assert a.document["solver"]["tree_nodes"] == b.document["solver"]["tree_nodes"]
+                print(variant, len(group), "equal")
+    """)
+    assert out.count("equal") == 4
+
+
+def _schedules(folder: Path) -> dict:
+    return {p.name: (d["orbits"], d["expected_value"]) for p in sorted(folder.glob("*.schedule.json"))
+            for d in [json.loads(p.read_text())]}
+
+
+def _solve_cmd(files, out: Path, *extra) -> list[str]:
+    return [sys.executable, "-m", "jaxsat", "solve", *map(str, files), "--simulations", "8", "--batch-rollouts", "16",
+            "--improve-sweeps", "1", "--improve-simulations", "8", "--improve-batch-rollouts", "16",
+            "--out", str(out), "--quiet", "--no-cache", *extra]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def one_process(tmp_path_factory):
+    """The reference: the default pipeline on three files, one process, one device."""
+    out = tmp_path_factory.mktemp("one")
+    files = SET_9_10[:3]
+    p = subprocess.run(_solve_cmd(files, out, "--devices", "1"), capture_output=True, text=True, env=ENV, timeout=300)
+    assert p.returncode == 0, p.stderr
+    return files, out
+
+
+def test_cli_devices_two_equals_one(one_process, tmp_path):
+    files, reference = one_process
+    p = subprocess.run(_solve_cmd(files, tmp_path, "--devices", "2"), capture_output=True, text=True, env=ENV, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert _schedules(tmp_path) == _schedules(reference) and len(_schedules(tmp_path)) == 3
+    doc = json.loads(next(tmp_path.glob("*.schedule.json")).read_text())
+    assert doc["solver"]["devices_used"] == 2 and doc["solver"]["config"]["devices"] == 2
+
+
+def test_two_processes_equal_one(one_process, tmp_path):
+    """Two processes on 127.0.0.1 share the three files (0 takes files 0 and 2, 1 takes file 1)
+    and write what one process writes; process 0 writes the summary of all three."""
+    files, reference = one_process
+    port = _free_port()
+    procs = [
+        subprocess.Popen(_solve_cmd(files, tmp_path, "--devices", "1", "--coordinator", f"127.0.0.1:{port}",
+                                    "--num-processes", "2", "--process-id", str(i)),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+        for i in range(2)
+    ]
+    deadline = time.monotonic() + 300
+    outputs = []
+    for p in procs:
+        try:
+            outputs.append(p.communicate(timeout=max(1.0, deadline - time.monotonic())))
+        except subprocess.TimeoutExpired:
+            for q in procs:
+                q.kill()
+            pytest.fail("the two-process run did not finish in 300 s")
+    assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outputs]
+    assert _schedules(tmp_path) == _schedules(reference)
+    summary = (tmp_path / "summary.csv").read_text().splitlines()
+    assert len(summary) == 4  # header + all three instances, written by process 0 after the barrier
+    counts = [o[0].count(".json") + o[0].count("_s0_") for o in outputs]
+    assert all(c > 0 for c in counts)
+    docs = [json.loads(p.read_text()) for p in tmp_path.glob("*.schedule.json")]
+    assert sorted(d["solver"]["config"]["processes"]["index"] for d in docs) == [0, 0, 1]
+
+
+@pytest.mark.parametrize(
+    "flags, says",
+    [
+        (["--devices", "0"], "--devices"),
+        (["--devices", "4096"], "--devices"),
+        (["--coordinator", "nohost", "--num-processes", "2", "--process-id", "0"], "HOST:PORT"),
+        (["--coordinator", "127.0.0.1:99999", "--num-processes", "2", "--process-id", "0"], "HOST:PORT"),
+        (["--coordinator", "127.0.0.1:5000", "--num-processes", "2", "--process-id", "2"], "--process-id"),
+        (["--coordinator", "127.0.0.1:5000"], "go together"),
+    ],
+)
+def test_bad_device_and_process_options(tmp_path, capsys, flags, says):
+    f = SET_9_10[0]
+    assert main(["solve", str(f), "--out", str(tmp_path / "o"), "--simulations", "2", *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_unreachable_coordinator_is_one_line(tmp_path):
+    """A process whose coordinator never answers gives up after --join-timeout with exit 2."""
+    f = SET_9_10[0]
+    port = _free_port()  # nothing listens there
+    p = subprocess.run(_solve_cmd([f], tmp_path / "o", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
+                                  "--process-id", "1", "--join-timeout", "3"),
+                       capture_output=True, text=True, env=ENV, timeout=120)
+    assert p.returncode == 2, p.stderr[-2000:]
+    lines = [line for line in p.stderr.splitlines() if line.startswith("jaxsat: error")]
+    assert len(lines) == 1 and "cannot join" in lines[0]
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_bench_reports_devices_and_cpu_time():
+    out = _python(f"""
+        import jax, json
+        jax.config.update("jax_num_cpu_devices", 2)
+        from jaxsat.bench import run_bench
+        from jaxsat.instance import load_instance
+        from jaxsat.search import SearchConfig
+        inst = load_instance("{SET_9_10[0]}")
+        cfg = SearchConfig(simulations=4, batch_rollouts=64, rollout_policy="uniform")
+        for d in (1, 2):
+            r = run_bench([inst], cfg, repeats=1, with_mctx=False, devices=d)
+            print(json.dumps({{k: r[k] for k in ("devices_used", "layout", "search_rollouts_per_s",
+                              "search_rollouts_per_s_per_device", "search_cores_busy")}}))
+    """)
+    rows = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+    assert [(r["devices_used"], r["layout"]) for r in rows] == [(1, "single"), (2, "lanes")]
+    for r in rows:
+        assert r["search_rollouts_per_s_per_device"] == pytest.approx(r["search_rollouts_per_s"] / r["devices_used"])
+        assert r["search_cores_busy"] > 0

@@ -169,3 +169,12 @@ def test_bench_reports_devices_and_cpu_time():
     for r in rows:
         assert r["search_rollouts_per_s_per_device"] == pytest.approx(r["search_rollouts_per_s"] / r["devices_used"])
         assert r["search_cores_busy"] > 0
+
+
+def test_bench_and_experiment_refuse_bad_device_counts(tmp_path, capsys):
+    assert main(["bench", str(SET_9_10[0]), "--devices", "0", "--no-mctx"]) == 2
+    assert "--devices" in capsys.readouterr().err
+    out = tmp_path / "exp"
+    assert main(["experiment", str(ROOT / "configs" / "experiments" / "paper.toml"), "--quick", "--out", str(out),
+                 "--devices", "4096"]) == 2
+    assert "--devices" in capsys.readouterr().err and not out.exists()

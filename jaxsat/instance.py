@@ -287,15 +287,20 @@ def _parse_orbit(r: _Reader, value: Any, path: str, n: int) -> Orbit:
     )
 
 
+def read_text(path: str | Path) -> str:
+    """An input file's UTF-8 text; an unreadable or non-UTF-8 file is an InstanceError naming it."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise InstanceError(str(path), "$", f"cannot read: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise InstanceError(str(path), "$", "not UTF-8 text") from None
+
+
 def load_instance(path: str | Path) -> Instance:
     """Read and validate one instance file; raises `InstanceError` naming the file and field."""
     file = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as e:
-        raise InstanceError(file, "$", f"cannot read: {e.strerror or e}") from None
-    except UnicodeDecodeError:
-        raise InstanceError(file, "$", "not UTF-8 text") from None
+    text = read_text(path)
     try:
         data = json.loads(text, parse_constant=_reject_constant)
     except json.JSONDecodeError as e:

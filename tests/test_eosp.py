@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 from conftest import FIXTURES
+from reference import brute_force_optimum
 
 from jaxsat.check import check_schedule
 from jaxsat.cli import main
@@ -216,3 +217,19 @@ def test_eosp_instance_function_round_trips(tmp_path):
 
     again = parse_instance(json.loads(json.dumps(instance_to_json(inst))))
     assert again.task_labels == inst.task_labels and [o.label for o in again.orbits] == [o.label for o in inst.orbits]
+
+
+@pytest.mark.parametrize("model_kind", ["sets", "circuit"])
+def test_exact_on_imported_agile_windows_equals_brute_force(tmp_path, model_kind):
+    """CP-SAT applies to imported instances where they are small: its optimum on a tiny agile
+    import equals the brute-force optimum (every subset, every order, earliest starts)."""
+    from jaxsat.exact import solve_exact
+
+    src = tmp_path / "agile.pb"
+    src.write_text(_agile_instance(np.random.default_rng(11), n_requests=5))
+    rc, out = _import(tmp_path, "--period", "6000", "--energy-capacity", "90", "--memory-capacity", "70", source=src)
+    inst = load_instance(out)
+    assert rc == 0 and any((o.latest_start > o.start).any() for o in inst.orbits)
+    r = solve_exact(inst, time_limit=20.0, model_kind=model_kind)
+    assert r.status == "OPTIMAL" and check_schedule(inst, r.document).feasible
+    assert r.value == pytest.approx(brute_force_optimum(inst), abs=1e-6)

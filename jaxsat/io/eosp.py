@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..instance import FORMAT, InstanceError
+from ..instance import FORMAT, InstanceError, read_text
 from .attitude import AttitudeModel, altitude_km, setup_and_energy
 
 ONE_SHOT = "ONE_SHOT_MONO"
@@ -156,13 +156,7 @@ class _Lines:
 def read_eosp(path: str | Path) -> EospFile:
     """Parse an EOSP `.pb` file; raises InstanceError(file, "line N", reason) on any malformed line."""
     file = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as e:
-        raise InstanceError(file, "$", f"cannot read: {e.strerror or e}") from None
-    except UnicodeDecodeError:
-        raise InstanceError(file, "$", "not UTF-8 text") from None
-    src = _Lines(file, text)
+    src = _Lines(file, read_text(path))
     line, fields = src.next("NUMBER_OF_REQUESTS")
     if len(fields) != 1:
         src.fail(line, f"NUMBER_OF_REQUESTS: expected one integer, got {len(fields)} fields")

@@ -362,7 +362,8 @@ def _solve_share(args, settings: dict, instances, group, barrier) -> int:
     notes = [f"{reused} already solved with these settings, skipped"] if reused else []
     notes += [f"{removed} stale temporary file(s) removed"] if removed else []
     print(f"\n{len(results)} schedules checked and written to {args.out}/ "
-          f"(search {total:.2f} s{limit}, compile {compile_s:.2f} s)" + "".join(f"; {n}" for n in notes))
+          f"(search {total:.2f} s{limit}, compile {compile_s:.2f} s, {settings['devices']} device(s))"
+          + "".join(f"; {n}" for n in notes))
     return 0
 
 

@@ -22,7 +22,10 @@ DEFAULTS: dict = {
     "commit_every": 0,
     "warm_start": "greedy",
     "improve": "orbits",
-    "improve_simulations": 512,
+    # 1: each one-orbit search is the best of its improve_batch_rollouts rollouts. Measured better
+    # than 512 on all six shapes tried at 10 s per instance (docs/RESULTS.md, ablation): cheap
+    # responses leave the ascent more sweeps and restarts.
+    "improve_simulations": 1,
     "improve_batch_rollouts": 128,
     "improve_sweeps": 8,
     "time_limit": None,

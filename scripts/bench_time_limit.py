@@ -72,9 +72,17 @@ def main() -> int:
     ap.add_argument("--configs", nargs="+", default=["default"], choices=sorted(ABLATION))
     ap.add_argument("--seeds", nargs="+", type=int, default=[0])
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--devices", type=int, default=None, help="XLA host devices (default, like the CLI: one per core)")
     args = ap.parse_args()
+    import jax
+
+    from jaxsat.parallel import available_cores
+
+    args.devices = args.devices or available_cores()
+    jax.config.update("jax_num_cpu_devices", args.devices)  # before anything runs on the backend
     best_known = optima()
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    print(f"devices: {args.devices}")
     print("| set | configuration | seed | n | value | greedy | vs greedy | worst vs greedy | below greedy | s / instance | vs optimum (worst, mean, n) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.sets:
@@ -84,7 +92,8 @@ def main() -> int:
         greedy_seconds = (time.perf_counter() - t0) / len(instances)
         for config in args.configs:
             for seed in args.seeds:
-                settings = {**DEFAULTS, **ABLATION[config], "seed": seed, "time_limit": args.per_instance * len(instances)}
+                settings = {**DEFAULTS, **ABLATION[config], "seed": seed, "time_limit": args.per_instance * len(instances),
+                            "devices": args.devices}
                 t1 = time.perf_counter()
                 results = solve_instances(instances, settings)
                 wall = time.perf_counter() - t1

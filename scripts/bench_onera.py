@@ -41,6 +41,7 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=Path("results/onera"))
     ap.add_argument("--out", type=Path, default=Path("results/onera.jsonl"))
     ap.add_argument("--skip-exact-above", type=int, default=10**9, help="no CP-SAT on files with more requests")
+    ap.add_argument("--no-paper", action="store_true", help="skip the paper-configuration rows")
     a = ap.parse_args()
     a.work.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -68,6 +69,8 @@ def main() -> None:
             ("paper max (configs/)", ["--config", "configs/paper-max.toml"]),
             ("paper avg (configs/)", ["--config", "configs/paper-avg.toml"]),
         ):
+            if a.no_paper and solver.startswith("paper"):
+                continue
             out = a.work / f"{solver.split(' (')[0].replace(' ', '-')}-{size}"
             seconds, _ = run(["solve", str(inst), *flags, "--time-limit", str(a.limit), "--out", str(out), "--quiet", "--force"])
             record(solver, seconds, schedule_value(out / f"onera-{size}.schedule.json"))

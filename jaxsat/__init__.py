@@ -3,6 +3,9 @@
 Data flow, one module per stage:
   instance (file -> Instance) -> padding (-> Problem arrays) -> env (step) -> rollout -> tree ->
   search (batched MCTS) -> schedule (-> checked document) -> check (NumPy verdict) -> report.
+Sub-packages: io (importers: ONERA EOSP files -> instances), parallel (devices, the sharded layout of
+a search, processes), improve (orbit ascent), clouds (Monte Carlo cloud realisations of a schedule),
+viz (Gantt chart, histogram). Importing jaxsat does not start JAX's backend (parallel/devices.py).
 """
 
 from .check import CheckReport, check_schedule, expected_value

@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: solve test test-all bench-plots bench-9 bench-time-limit experiment experiment-quick clean
+.PHONY: solve test test-all bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -36,6 +36,16 @@ bench-9: $(STAMP)
 ## Quality at a planner's time budget (docs/RESULTS.md): about 50 min on 2 cores.
 bench-time-limit: $(STAMP)
 	mkdir -p results && scripts/bench-time-limit.sh results/time-limit.jsonl | tee results/time-limit.md
+
+## ONERA's one-shot files, every solver at 30 s (docs/RESULTS.md "ONERA"): about 30 min; needs ../shared/eosp.
+bench-onera: $(STAMP)
+	mkdir -p results && $(BIN)/python scripts/bench_onera.py --eosp ../shared/eosp --work results/onera --out results/onera.jsonl | tee results/onera.md
+
+## Rollouts/s against a single-threaded C rollout, 1 and 2 devices (docs/BENCHMARKS.md §7): about 15 min; needs cc.
+bench-c-bar: $(STAMP)
+	mkdir -p results && $(BIN)/python scripts/bench_c_bar.py --cases 9-10 9-30 --out results/c-bar.jsonl | tee results/c-bar.md
+	$(BIN)/python scripts/bench_c_bar.py --cases 21-200 15-500 --devices 2 --batch 512 2048 --policies uniform density \
+		--out results/c-bar.jsonl | tee -a results/c-bar.md
 
 ## The paper's tables and figures (docs/RESULTS.md): about an hour on 2 cores (63 min measured); the quick one 2 min.
 experiment: $(STAMP)

@@ -29,9 +29,9 @@ from .instance import Instance
 from .padding import Problem, bucket_shape, pad_instance, stack_problems
 from .provenance import runtime_info
 from .rollout import batch_rollout_values, end_when_stuck
-from .parallel.layout import AXIS, Layout, choose_layout, pad_rows, shard
+from .parallel.layout import AXIS, Layout, choose_layout, shard
 from .search import SearchConfig
-from .solve import compiled_search, instance_key
+from .solve import Solver, instance_key
 
 
 @dataclass
@@ -157,20 +157,17 @@ def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int 
 
     kernel = time_calls(kernel_over_devices(devices, config.rollout_policy), lane_keys_for, repeats)
 
+    # The search exactly as `solve` sets it up: rows padded for the device layout, keys by name.
+    padded, padded_keys, (new_trees, advance), compile_s = Solver(config, seed=0, shape=shape, devices=devices).compiled_bucket(
+        instances, shape, list(range(k)))
     layout = choose_layout(k, devices)
-    rows = pad_rows(list(range(k)), layout.padded)
-    padded = stack_problems([pad_instance(instances[i], shape) for i in rows])
-    t0 = time.perf_counter()
-    (new_trees, advance), _ = compiled_search(config, padded, base[jnp.array(rows)], layout)
-    compile_s = time.perf_counter() - t0
     c, first, last = jnp.float32(config.c), jnp.int32(0), jnp.int32(s)
 
     def search(problems_, keys):
         return advance(problems_, keys, new_trees(problems_), first, last, c)
 
     def search_args(rep: int):
-        _, keys = keys_for(rep)
-        return (padded, keys[jnp.array(rows)])
+        return (padded, jax.vmap(lambda key: jax.random.fold_in(key, rep))(padded_keys))
 
     full = time_calls(search, search_args, repeats)
 

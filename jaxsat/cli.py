@@ -310,7 +310,7 @@ def reusable(instances, out: Path, settings: dict, force: bool):
 
 
 def cmd_solve(args) -> int:
-    from .parallel.processes import ProcessError, barrier, join, leave, parse_group, share
+    from .parallel.processes import ProcessError, join, leave, parse_group, share
 
     settings = resolve_settings(args)
     try:
@@ -325,15 +325,16 @@ def cmd_solve(args) -> int:
         raise InstanceError("jaxsat solve", e.flag, str(e)) from None
     settings["devices"] = start_devices("solve", settings["devices"])
     try:
-        return _solve_share(args, settings, share(instances, group), group, barrier)
+        return _solve_share(args, settings, share(instances, group), group)
     finally:
         leave(group)
 
 
-def _solve_share(args, settings: dict, instances, group, barrier) -> int:
+def _solve_share(args, settings: dict, instances, group) -> int:
     """Solve this process' share of the files and write them (process 0 writes the summary after
     every process has written its schedules)."""
     from .memory import check_memory
+    from .parallel.processes import barrier
     from .pipeline import solve_instances
     from .report import remove_stale_temporaries
 
@@ -501,7 +502,8 @@ def cmd_report(args) -> int:
 
 
 def load_checked(instance_path: Path, schedule_path: Path):
-    """(instance, schedule document) after the checker passed it; None after printing violations."""
+    """(instance, schedule document, the checker's report) after the checker passed it; None after
+    printing the violations."""
     from .check import check_schedule, load_schedule
     from .instance import load_instance
 
@@ -513,7 +515,7 @@ def load_checked(instance_path: Path, schedule_path: Path):
             print(f"violation: {line}")
         print(f"{schedule_path}: INFEASIBLE ({len(report.violations)} violations): refusing to use it")
         return None
-    return inst, schedule
+    return inst, schedule, report
 
 
 def require_matplotlib(command: str) -> None:
@@ -531,7 +533,7 @@ def cmd_simulate(args) -> int:
     loaded = load_checked(args.instance, args.schedule)
     if loaded is None:
         return 1
-    inst, schedule = loaded
+    inst, schedule, _ = loaded
     from .clouds import simulate
     from .provenance import runtime_info
     from .report import write_json
@@ -588,7 +590,7 @@ def cmd_plot(args) -> int:
     loaded = load_checked(args.instance, args.schedule)
     if loaded is None:
         return 1
-    inst, schedule = loaded
+    inst, schedule, report = loaded
     orbits = None
     if args.orbits is not None:
         try:
@@ -600,7 +602,7 @@ def cmd_plot(args) -> int:
             raise InstanceError("jaxsat plot", "--orbits", f"{args.orbits!r} selects no orbit of {inst.num_orbits}")
     from .viz import plot_gantt
 
-    plot_gantt(inst, schedule, args.out, orbits)
+    plot_gantt(inst, schedule, report, args.out, orbits)
     print(f"wrote {args.out}")
     return 0
 
@@ -611,7 +613,8 @@ def cmd_import_eosp(args) -> int:
     import math
 
     from .instance import parse_instance
-    from .io import AttitudeModel, Budgets, altitude_km, eosp_instance, read_eosp
+    from .io import AttitudeModel, Budgets, eosp_instance, read_eosp
+    from .provenance import package_version
     from .report import write_atomic
 
     def positive(flag: str, value):
@@ -646,25 +649,15 @@ def cmd_import_eosp(args) -> int:
     }
     eosp = read_eosp(args.file)
     name = args.name or args.file.name.removesuffix(".pb")
-    attitude = None
-    if attitude_options:
-        if "altitude_km" not in attitude_options:
-            from .io.eosp import ONE_SHOT, estimate_period
-
-            p = period or estimate_period([o for r in eosp.requests if r.kind == ONE_SHOT for o in r.observations])
-            if p is None:
-                raise InstanceError(str(args.file), "$", "cannot estimate the orbital period (no gaps between passes): give --period")
-            attitude_options["altitude_km"] = altitude_km(p)
-        attitude = AttitudeModel(**attitude_options)
-    data, report = eosp_instance(eosp, name, profit=profit, period=period, attitude=attitude, budgets=budgets,
-                                 keep_zero_score=args.keep_zero_score)
+    data, report = eosp_instance(eosp, name, profit=profit, period=period, attitude=AttitudeModel(**attitude_options),
+                                 budgets=budgets, keep_zero_score=args.keep_zero_score)
     data["provenance"] = {
         "importer": "jaxsat import-eosp",
         "source": args.file.name,
         "source_sha256": hashlib.sha256(args.file.read_bytes()).hexdigest(),
-        "jaxsat": _jaxsat_version(),
+        "jaxsat": package_version("jaxsat"),
         "period_s": report.period_s,
-        "attitude": dataclasses.asdict(attitude or AttitudeModel(altitude_km=report.altitude_km)),
+        "attitude": dataclasses.asdict(report.attitude),
         "budgets": dataclasses.asdict(budgets),
         "profit": profit,
         "keep_zero_score": args.keep_zero_score,
@@ -675,15 +668,6 @@ def cmd_import_eosp(args) -> int:
         print(line)
     print(f"wrote {args.out}")
     return 0
-
-
-def _jaxsat_version() -> str:
-    from importlib import metadata
-
-    try:
-        return metadata.version("jaxsat")
-    except metadata.PackageNotFoundError:
-        return "not installed"
 
 
 def cmd_generate(args) -> int:

@@ -8,7 +8,8 @@ from functools import lru_cache
 from importlib import metadata
 
 
-def _version(dist: str) -> str:
+def package_version(dist: str) -> str:
+    """An installed distribution's version, or "not installed"."""
     try:
         return metadata.version(dist)
     except metadata.PackageNotFoundError:
@@ -21,7 +22,7 @@ def runtime_info() -> dict:
 
     return {
         "versions": {
-            name: _version(name) for name in ("jaxsat", "jax", "jaxlib", "numpy", "chex", "mctx")
+            name: package_version(name) for name in ("jaxsat", "jax", "jaxlib", "numpy", "chex", "mctx")
         }
         | {"python": platform.python_version()},
         "devices": [str(d) for d in jax.devices()],

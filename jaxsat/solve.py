@@ -120,7 +120,7 @@ class Solver:
         results: dict[int, list] = {b: [None] * len(instances) for b in budgets}
         c = jnp.float32(self.config.c)
         for bucket, members in self._groups(instances).items():
-            problems, keys, (new_trees, advance), compile_s = self._compiled_bucket(instances, bucket, members)
+            problems, keys, (new_trees, advance), compile_s = self.compiled_bucket(instances, bucket, members)
             t0 = time.perf_counter()
             trees = new_trees(problems)
             done = 0
@@ -142,7 +142,7 @@ class Solver:
         groups = self._groups(instances)
         spent, left = 0.0, len(instances)
         for number, (bucket, members) in enumerate(groups.items(), 1):
-            problems, keys, (new_trees, advance), compile_s = self._compiled_bucket(instances, bucket, members)
+            problems, keys, (new_trees, advance), compile_s = self.compiled_bucket(instances, bucket, members)
             share = max(0.0, time_limit - spent) * len(members) / left
             t0 = time.perf_counter()
             trees = new_trees(problems)
@@ -170,9 +170,10 @@ class Solver:
             self._finish_bucket(results, instances, members, out, bucket, seconds / len(members), compile_s, done, time_limit)
         return results
 
-    def _compiled_bucket(self, instances: Sequence[Instance], bucket, members: list[int]):
+    def compiled_bucket(self, instances: Sequence[Instance], bucket, members: list[int]):
         """(problems, keys, (new_trees, advance), compile seconds) of one bucket's members (rows
-        beyond len(members) are padding for the device layout, never read)."""
+        beyond len(members) are padding for the device layout, never read). `jaxsat bench` times
+        the same set-up."""
         layout = choose_layout(len(members), self.devices)
         rows = pad_rows(members, layout.padded)
         problems = stack_problems([pad_instance(instances[i], bucket) for i in rows])

@@ -13,8 +13,8 @@ settle time keeps the triangle inequality (a detour through a third target never
 same property the generated sets have, tested in tests/test_eosp.py.
 
 The defaults (`AttitudeModel()`) follow the published agility of Pleiades-HR (CNES/Airbus: about 60
-degrees in 25 s, stabilisation included), i.e. 3 deg/s after a 5 s settle; the altitude defaults to
-the one Kepler's third law gives for the orbital period (circular orbit), see `altitude_km`.
+degrees in 25 s, stabilisation included), i.e. 3 deg/s after a 5 s settle; the altitude, unless
+given, is the one Kepler's third law gives for the orbital period (circular orbit), see `altitude_km`.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ EARTH_MU_KM3_S2 = 398600.4418  # gravitational parameter GM
 
 @dataclass(frozen=True)
 class AttitudeModel:
-    altitude_km: float = 700.0
+    altitude_km: float | None = None  # None: from the orbital period (the importer fills it in)
     slew_rate_deg_s: float = 3.0
     settle_s: float = 5.0
     energy_per_degree: float = 0.1
@@ -60,6 +60,8 @@ def setup_and_energy(lat_deg: np.ndarray, lon_deg: np.ndarray, model: AttitudeMo
     """([W, W] setup seconds, [W, W] slew energy) between the targets, 0 on the diagonal.
     Setup times are rounded up to 0.01 s and energies to 0.001, so rounding never makes a slew
     cheaper than the model says."""
+    if model.altitude_km is None:
+        raise ValueError("the attitude model needs an altitude (AttitudeModel(altitude_km=...))")
     theta = slew_degrees(lat_deg, lon_deg, model.altitude_km)
     setup = np.ceil((model.settle_s + theta / model.slew_rate_deg_s) * 100.0) / 100.0
     energy = np.ceil(model.energy_per_degree * theta * 1000.0) / 1000.0

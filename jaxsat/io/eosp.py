@@ -19,6 +19,7 @@ the line, as `InstanceError`), `eosp_instance` turns its one-shot requests into 
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,7 +84,7 @@ class ImportReport:
 
     period_s: float = 0.0
     period_estimated: bool = False
-    altitude_km: float = 0.0
+    attitude: AttitudeModel = field(default_factory=AttitudeModel)  # as used, altitude filled in
     tasks: int = 0
     orbits: int = 0
     windows: int = 0
@@ -99,7 +100,7 @@ class ImportReport:
         out = [
             f"{self.tasks} tasks (one-shot requests), {self.orbits} orbits (satellite revolutions), "
             f"{self.windows} windows (at most {self.max_windows} in one orbit)",
-            f"orbital period {self.period_s:.0f} s ({how}); altitude {self.altitude_km:.0f} km for the attitude model",
+            f"orbital period {self.period_s:.0f} s ({how}); altitude {self.attitude.altitude_km:.0f} km for the attitude model",
         ]
         for kind, count in sorted(self.skipped.items()):
             out.append(f"skipped {count} {kind} request(s): only one-shot requests are imported")
@@ -257,7 +258,7 @@ def eosp_instance(
 ) -> tuple[dict, ImportReport]:
     """The `jaxsat.instance.v1` dict of the file's one-shot requests, and what was done.
     `profit`: a number > 0 for every task, or "duration" (the request's observation seconds).
-    `attitude`: None → the defaults with the altitude Kepler gives for the period."""
+    `attitude`: None → the defaults; an altitude of None is the one Kepler gives for the period."""
     report = ImportReport(downloads=eosp.downloads)
     tasks = [r for r in eosp.requests if r.kind == ONE_SHOT]
     report.skipped.update(r.kind for r in eosp.requests if r.kind != ONE_SHOT)
@@ -270,9 +271,10 @@ def eosp_instance(
             raise InstanceError(eosp.path, "$", "cannot estimate the orbital period (no gaps between passes): give --period")
         report.period_estimated = True
     report.period_s = period
-    if attitude is None:
-        attitude = AttitudeModel(altitude_km=altitude_km(period))
-    report.altitude_km = attitude.altitude_km
+    attitude = attitude or AttitudeModel()
+    if attitude.altitude_km is None:
+        attitude = dataclasses.replace(attitude, altitude_km=altitude_km(period))
+    report.attitude = attitude
 
     first_start = {}
     for o in all_obs:

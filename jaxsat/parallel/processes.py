@@ -29,6 +29,12 @@ class ProcessGroup:
     def distributed(self) -> bool:
         return self.coordinator is not None
 
+    @property
+    def address(self) -> tuple[str, int]:
+        """(host, port) of the coordinator; brackets of an IPv6 host removed."""
+        host, _, port = self.coordinator.rpartition(":")
+        return host.strip("[]"), int(port)
+
 
 class ProcessError(ValueError):
     """A bad coordinator / process option: (flag, message)."""
@@ -66,11 +72,10 @@ def join(group: ProcessGroup, timeout_s: int = 60) -> None:
     # XLA's client aborts the whole process (SIGABRT) when the coordinator never answers, so reach
     # it with a plain socket first: a clear error instead of a crash. Process 0 hosts the service
     # and needs its port free.
-    host, port = group.coordinator.rsplit(":", 1)
     if group.index == 0:
-        _check_port_free(group.coordinator, host, int(port))
+        _check_port_free(group)
     else:
-        _wait_for_coordinator(group, host, int(port), timeout_s)
+        _wait_for_coordinator(group, timeout_s)
     try:
         jax.distributed.initialize(
             coordinator_address=group.coordinator,
@@ -84,25 +89,26 @@ def join(group: ProcessGroup, timeout_s: int = 60) -> None:
                                             f"{group.count}: {first[:200]}") from None
 
 
-def _check_port_free(address: str, host: str, port: int) -> None:
+def _check_port_free(group: ProcessGroup) -> None:
     import socket
 
+    host, port = group.address
     try:
         with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            s.bind((host.strip("[]"), port))
+            s.bind((host, port))
     except OSError as e:
-        raise ProcessError("--coordinator", f"process 0 cannot listen at {address}: {e.strerror or e}") from None
+        raise ProcessError("--coordinator", f"process 0 cannot listen at {group.coordinator}: {e.strerror or e}") from None
 
 
-def _wait_for_coordinator(group: ProcessGroup, host: str, port: int, timeout_s: float) -> None:
+def _wait_for_coordinator(group: ProcessGroup, timeout_s: float) -> None:
     import socket
     import time
 
     deadline = time.monotonic() + timeout_s
     while True:
         try:
-            with socket.create_connection((host.strip("[]"), port), timeout=1.0):
+            with socket.create_connection(group.address, timeout=1.0):
                 return
         except OSError as e:
             if time.monotonic() >= deadline:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..check import check_schedule
+from ..check import CheckReport
 from ..instance import Instance
 from .figures import pyplot, save_png
 
@@ -24,13 +24,14 @@ def _orbit_rows(inst: Instance, orbits: range) -> list[str]:
     return [inst.orbits[k].label or f"orbit {k}" for k in orbits]
 
 
-def plot_gantt(inst: Instance, schedule: dict, out: Path, orbits: range | None = None, title: str | None = None) -> None:
-    """Write the Gantt chart of `schedule` (a checked document) for `orbits` (default: all) as PNG."""
+def plot_gantt(inst: Instance, schedule: dict, report: CheckReport, out: Path, orbits: range | None = None,
+               title: str | None = None) -> None:
+    """Write the Gantt chart of `schedule` for `orbits` (default: all) as PNG; `report` is the
+    checker's verdict on it (feasible: its per-orbit memory and energy are drawn)."""
     plt = pyplot()
     import matplotlib
     from matplotlib import cm, colors
 
-    report = check_schedule(inst, schedule)
     orbits = orbits if orbits is not None else range(inst.num_orbits)
     rows = len(orbits)
     fig, (ax, usage) = plt.subplots(

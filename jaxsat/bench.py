@@ -18,20 +18,24 @@ import statistics
 import time
 from dataclasses import dataclass
 from functools import partial
+from pathlib import Path
 from typing import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
 from jax.sharding import PartitionSpec
 
-from . import env
+from .core import env
+from .core.kernel import batch_rollout_values
+from .core.rollout import end_when_stuck
+from .core.search import SearchConfig
+from .core.tree import tree_bytes
+from .engine import Solver, instance_key
+from .errors import FlagError
 from .instance import Instance
-from .padding import Problem, bucket_shape, pad_instance, stack_problems
+from .parallel.layout import AXIS, Layout, shard
+from .problem import Problem, bucket_shape, pad_instance, stack_problems
 from .provenance import runtime_info
-from .rollout import batch_rollout_values, end_when_stuck
-from .parallel.layout import AXIS, Layout, choose_layout, shard
-from .search import SearchConfig
-from .solve import Solver, instance_key
 
 
 @dataclass
@@ -136,6 +140,23 @@ def mctx_search(problems: Problem, keys, config: SearchConfig):
     return tree.node_values[:, 0]
 
 
+def bench_instances(files: Sequence[Path], set_name: str | None, count: int | None) -> list[Instance]:
+    """The instances `jaxsat bench` measures: `count` generated ones of `set_name` (default 1), or
+    the files, repeated up to `count` (default: each once)."""
+    from .generate import generate_instance, require_known_set
+    from .instance import load_instance
+
+    if set_name is not None:
+        if files:
+            raise FlagError("--set", set_name, "give instance files or --set, not both")
+        require_known_set(set_name)
+        return [generate_instance(set_name, i, 0) for i in range(count or 1)]
+    if not files:
+        raise FlagError("bench", "FILES", "give instance files or --set NAME")
+    loaded = [load_instance(f) for f in files]
+    return [loaded[i % len(loaded)] for i in range(count or len(loaded))]
+
+
 def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int = 5, with_mctx: bool = True,
               devices: int = 1) -> dict:
     """Measure the three throughputs on `instances` (one bucket: all padded to the largest shape).
@@ -158,13 +179,13 @@ def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int 
     kernel = time_calls(kernel_over_devices(devices, config.rollout_policy), lane_keys_for, repeats)
 
     # The search exactly as `solve` sets it up: rows padded for the device layout, keys by name.
-    padded, padded_keys, (new_trees, advance), compile_s = Solver(config, seed=0, shape=shape, devices=devices).compiled_bucket(
+    padded, padded_keys, compiled, compile_s = Solver(config, seed=0, shape=shape, devices=devices).compiled_bucket(
         instances, shape, list(range(k)))
-    layout = choose_layout(k, devices)
+    layout = compiled.layout
     c, first, last = jnp.float32(config.c), jnp.int32(0), jnp.int32(s)
 
     def search(problems_, keys):
-        return advance(problems_, keys, new_trees(problems_), first, last, c)
+        return compiled.advance(problems_, keys, compiled.new_trees(problems_), first, last, c)
 
     def search_args(rep: int):
         return (padded, jax.vmap(lambda key: jax.random.fold_in(key, rep))(padded_keys))
@@ -189,7 +210,7 @@ def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int 
         "compile_s": compile_s,
         "kernel_runs_s": kernel.runs_s,
         "search_runs_s": full.runs_s,
-        "tree_bytes_per_instance": tree_bytes(shape, s),
+        "tree_bytes_per_instance": tree_bytes(shape, s + 1),
     }
     if with_mctx:
         mc = time_calls(jax.jit(partial(mctx_search, config=config)), keys_for, repeats)
@@ -199,17 +220,6 @@ def run_bench(instances: Sequence[Instance], config: SearchConfig, repeats: int 
     info = runtime_info()
     result.update(jax_version=jax.__version__, devices=info["devices"], cpu_count=os.cpu_count(), versions=info["versions"])
     return result
-
-
-def tree_bytes(shape: tuple[int, int, int], simulations: int) -> int:
-    """Bytes of one instance's search tree (all [T, ...] arrays) for a bucket shape."""
-    _, w, n = shape
-    a = w + 1
-    t = simulations + 1
-    per_node = 4 * 7 + 8  # visits, value_sum, value_max, parent, action, depth, best_leaf; best_key
-    per_node += 4 * a + a + 1  # children, legal, solved
-    per_node += 4 * 5 + 1 + w + 4 * n  # state: orbit, last, time, memory, energy, done, used, fail
-    return t * per_node
 
 
 def format_table(r: dict) -> str:

@@ -8,11 +8,15 @@ schedule carries (only `start` times are taken from the schedule, and they are c
 
 from __future__ import annotations
 
+import json
+import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from .instance import Instance
+from .errors import InstanceError
+from .instance import Instance, load_instance
 from .numerics import TIME_TOL, budget_tolerance
 
 SCHEDULE_FORMAT = "jaxsat.schedule.v1"
@@ -29,13 +33,22 @@ class CheckReport:
     observations: int = 0
 
 
+def failure_product(inst: Instance, observed: list[list[int]], skip_orbit: int | None = None) -> np.ndarray:
+    """[n] float64: per task, prod over its observations of (1 - p), the chance every one fails;
+    `observed[k]` = window ids in orbit k, orbit `skip_orbit` left out. The one place this product
+    is formed (the checker's value, greedy, the orbit subproblem and the cloud draws use it), always
+    in orbit order, then sequence order, so every caller rounds alike."""
+    fail = np.ones(inst.num_tasks)
+    for k, (orbit, windows) in enumerate(zip(inst.orbits, observed)):
+        if k != skip_orbit:
+            for j in windows:
+                fail[orbit.task[j]] *= 1.0 - orbit.p[j]
+    return fail
+
+
 def expected_value(inst: Instance, observed: list[list[int]]) -> float:
     """Sum_i w_i (1 - prod_{k: i observed in k} (1 - p_i^k)); `observed[k]` = window ids in orbit k."""
-    fail = np.ones(inst.num_tasks)
-    for orbit, windows in zip(inst.orbits, observed):
-        for j in windows:
-            fail[orbit.task[j]] *= 1.0 - orbit.p[j]
-    return float(np.sum(inst.profit * (1.0 - fail)))
+    return float(np.sum(inst.profit * (1.0 - failure_product(inst, observed))))
 
 
 def check_schedule(inst: Instance, schedule: dict) -> CheckReport:
@@ -139,12 +152,6 @@ def load_schedule(path) -> dict:
     """Read a schedule file strictly: JSON without NaN / Infinity or duplicate keys, known fields of
     the right types. A bad file raises InstanceError naming the file and the JSON path (exit 2);
     whether the schedule is feasible is `check_schedule`'s question (exit 1)."""
-    import json
-    import math
-    from pathlib import Path
-
-    from .instance import InstanceError
-
     file = str(path)
 
     def pairs(items):
@@ -201,3 +208,11 @@ def load_schedule(path) -> dict:
                     raise InstanceError(file, f"{where}.{key}", f"expected an integer, got {obs[key]!r}")
             number(obs["start"], f"{where}.start")
     return data
+
+
+def load_checked(instance_path: Path, schedule_path: Path) -> tuple[Instance, dict, CheckReport]:
+    """(instance, schedule document, the checker's report) of two files; the caller decides what
+    an infeasible schedule means (`report.feasible`)."""
+    inst = load_instance(instance_path)
+    schedule = load_schedule(schedule_path)
+    return inst, schedule, check_schedule(inst, schedule)

@@ -14,12 +14,15 @@ and energy both bind. Deterministic: instance i of set S under seed s uses SeedS
 
 from __future__ import annotations
 
+import json
 import zlib
+from pathlib import Path
 from dataclasses import dataclass
 
 import numpy as np
 
-from .instance import Instance, Orbit
+from .errors import FlagError
+from .instance import Instance, Orbit, instance_to_json
 
 
 @dataclass(frozen=True)
@@ -106,3 +109,18 @@ def generate_instance(set_name: str, index: int, seed: int) -> Instance:
             )
         )
     return Instance(name=f"{set_name}_s{seed}_{index:02d}", profit=profit, orbits=tuple(orbits))
+
+
+def require_known_set(name: str) -> None:
+    """A set shape of SETS, or one line naming the flag and the known shapes."""
+    if name not in SETS:
+        raise FlagError("--set", name, f"unknown set (known: {', '.join(SETS)})")
+
+
+def write_set(set_name: str, count: int, seed: int, out: Path) -> None:
+    """`count` instances of `set_name` as `jaxsat.instance.v1` files in `out` (atomic writes)."""
+    from .results.files import write_atomic
+
+    for i in range(count):
+        inst = generate_instance(set_name, i, seed)
+        write_atomic(out / f"{inst.name}.json", json.dumps(instance_to_json(inst), separators=(",", ":")) + "\n")

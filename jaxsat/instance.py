@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InstanceError
 from .numerics import MAX_ABS_TIME, TIME_TOL
 
 FORMAT = "jaxsat.instance.v1"
@@ -39,16 +40,6 @@ _ORBIT_KEYS = {
     "slew_energy",
 }
 _WINDOW_KEYS = {"task", "start", "end", "p", "duration"}
-
-
-class InstanceError(ValueError):
-    """A bad instance file: `file`, the JSON `path` of the offending field, and what is wrong."""
-
-    def __init__(self, file: str, path: str, message: str):
-        self.file = file
-        self.path = path
-        self.message = message
-        super().__init__(f"{file}: {path}: {message}")
 
 
 @dataclass(frozen=True)

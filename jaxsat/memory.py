@@ -13,8 +13,11 @@ from __future__ import annotations
 import os
 from typing import Sequence
 
-from .instance import Instance, InstanceError
-from .padding import group_by_bucket
+from .core.tree import tree_bytes
+from .errors import FlagError
+from .instance import Instance
+from .problem import group_by_bucket
+from .settings import Settings
 
 GIB = 2**30
 DEFAULT_SHARE = 0.75
@@ -28,35 +31,33 @@ def physical_memory() -> int:
 def search_bytes(shape: tuple[int, int, int], batch: int, simulations: int, batch_rollouts: int) -> int:
     """Estimated bytes of one batched search over `batch` problems of bucket `shape` (M, W, N)."""
     m, w, n = shape
-    actions = w + 1
-    node = 4 * 7 + 8 + 5 * actions + 1 + (4 * 5 + w + 4 * n + 1)  # statistics, links, children, legal; state
-    tree = (simulations + 1) * node
+    tree = tree_bytes(shape, simulations + 1)
     problem = 4 * m * w * (2 * w + 8) + 4 * n
     lanes = batch_rollouts * 4 * (2 * w + 2 * n + 16)
     return batch * (2 * tree + problem + lanes)
 
 
-def estimate(instances: Sequence[Instance], settings: dict) -> tuple[int, str]:
+def estimate(instances: Sequence[Instance], settings: Settings) -> tuple[int, str]:
     """(bytes, what) of the largest stage of a solve: the main search of a bucket, or the ascent."""
     worst = (0, "nothing")
     for shape, members in group_by_bucket(instances).items():
-        main = search_bytes(shape, len(members), settings["simulations"], settings["batch_rollouts"])
+        main = search_bytes(shape, len(members), settings.simulations, settings.batch_rollouts)
         worst = max(worst, (main, f"the main search of {len(members)} instance(s) in bucket {shape}"))
-        if settings.get("improve") == "orbits":
+        if settings.improve == "orbits":
             orbits = sum(instances[i].num_orbits for i in members)
-            ascent = search_bytes((8,) + shape[1:], orbits, settings["improve_simulations"], settings["improve_batch_rollouts"])
+            ascent = search_bytes((8,) + shape[1:], orbits, settings.improve_simulations, settings.improve_batch_rollouts)
             worst = max(worst, (ascent, f"the orbit ascent's {orbits} one-orbit searches in bucket {(8,) + shape[1:]}"))
     return worst
 
 
-def check_memory(instances: Sequence[Instance], settings: dict, max_memory_gib: float | None = None) -> None:
-    """Raise a one-line InstanceError when the estimate exceeds the limit."""
+def check_memory(instances: Sequence[Instance], settings: Settings, max_memory_gib: float | None = None) -> None:
+    """Raise a one-line FlagError when the estimate exceeds the limit."""
     if max_memory_gib is not None and not max_memory_gib > 0:
-        raise InstanceError("jaxsat solve", "--max-memory", f"must be > 0 GiB, got {max_memory_gib}")
+        raise FlagError("jaxsat solve", "--max-memory", f"must be > 0 GiB, got {max_memory_gib}")
     limit = max_memory_gib * GIB if max_memory_gib is not None else DEFAULT_SHARE * physical_memory()
     need, what = estimate(instances, settings)
     if need > limit:
-        raise InstanceError(
+        raise FlagError(
             "jaxsat solve", "--simulations",
             f"{what} needs about {need / GIB:.1f} GiB, above the {limit / GIB:.1f} GiB limit (--max-memory); "
             "lower --simulations, --batch-rollouts or --improve-simulations, or solve fewer files per call")

@@ -19,13 +19,13 @@ import dataclasses
 import time
 from typing import Sequence
 
-from .config import search_config
-from .greedy import greedy_until
+from .baselines.greedy import greedy_until
+from .engine import SolveResult, Solver
 from .improve import orbit_ascent
 from .instance import Instance
 from .parallel.devices import resolve as resolve_devices
 from .schedule import checked_document, realize
-from .solve import SolveResult, Solver
+from .settings import Settings
 
 # With a time limit and the improvement pass on, the main search gets this share of the time (the
 # rest goes to the ascent, which gains more per second on every set measured: docs/RESULTS.md).
@@ -35,13 +35,13 @@ MAIN_SEARCH_SHARE = 0.1
 WARM_START_SHARE = 0.3
 
 
-def solve_instances(instances: Sequence[Instance], settings: dict, progress=None) -> list[SolveResult]:
-    """Checked results in input order for resolved `settings` (config.DEFAULTS keys)."""
-    limit = settings["time_limit"]
-    devices = resolve_devices(settings.get("devices"))
-    solver = Solver(search_config(settings), seed=settings["seed"], devices=devices)
-    warm = settings["warm_start"] == "greedy"
-    improve = settings["improve"] == "orbits"
+def solve_instances(instances: Sequence[Instance], settings: Settings, progress=None) -> list[SolveResult]:
+    """Checked results in input order."""
+    limit = settings.time_limit
+    devices = resolve_devices(settings.devices)
+    solver = Solver(settings.search_config(), seed=settings.seed, devices=devices)
+    warm = settings.warm_start == "greedy"
+    improve = settings.improve == "orbits"
     if not warm and not improve:
         return solver.solve(instances) if limit is None else solver.solve_timed(instances, limit, progress)
 
@@ -75,15 +75,10 @@ def solve_instances(instances: Sequence[Instance], settings: dict, progress=None
         ascent = orbit_ascent(
             instances,
             starts,
-            dataclasses.replace(
-                search_config(settings),
-                simulations=settings["improve_simulations"],
-                batch_rollouts=settings["improve_batch_rollouts"],
-                commit_every=0,
-            ),
-            seed=settings["seed"],
+            settings.improve_config(),
+            seed=settings.seed,
             devices=devices,
-            max_sweeps=settings["improve_sweeps"] if limit is None else 1_000_000,
+            max_sweeps=settings.improve_sweeps if limit is None else 1_000_000,
             time_limit=None if limit is None else max(0.0, limit - spent),
             progress=progress,
         )
@@ -91,19 +86,20 @@ def solve_instances(instances: Sequence[Instance], settings: dict, progress=None
     results = []
     for i, (inst, r) in enumerate(zip(instances, searched)):
         windows, winner = starts[i], origins[i]
-        solver_block = dict(r.document["solver"])
-        solver_block["search_time_limit"] = solver_block["time_limit"]  # the main search's share
-        solver_block["time_limit"] = limit
         seconds = r.seconds + greedy_seconds / len(instances)
+        details = {**r.info.details, "search_time_limit": r.info.details["time_limit"], "time_limit": limit}
         if warm:
-            solver_block["warm_start"] = {"name": "greedy", "value": greedy_values[i], "complete": complete[i]}
-        solver_block["search_value"] = r.report.value
+            details["warm_start"] = {"name": "greedy", "value": greedy_values[i], "complete": complete[i]}
+        details["search_value"] = r.report.value
+        times = {**r.info.times, "seconds": seconds, "greedy_seconds": greedy_seconds / len(instances)}
+        rollouts = r.rollouts
         if ascent is not None:
             a = ascent[i]
             if a.value > a.start_value:
                 windows, winner = a.windows, "ascent"
             seconds += a.seconds
-            solver_block["improve"] = {
+            times.update(seconds=seconds, compile_seconds=times["compile_seconds"] + a.compile_seconds, improve_seconds=a.seconds)
+            details["improve"] = {
                 "name": "orbits",
                 "start": origins[i],
                 "start_value": a.start_value,
@@ -112,20 +108,14 @@ def solve_instances(instances: Sequence[Instance], settings: dict, progress=None
                 "kicks": a.kicks,
                 "exact_orbits": a.exact_orbits,
                 "simulations": a.simulations,
-                "simulations_per_orbit": settings["improve_simulations"],
-                "batch_rollouts": settings["improve_batch_rollouts"],
+                "simulations_per_orbit": settings.improve_simulations,
+                "batch_rollouts": settings.improve_batch_rollouts,
             }
+            rollouts += a.simulations * settings.improve_batch_rollouts
+        details["rollouts_total"] = rollouts
         plan = realize(inst, windows)
-        solver_block["winner"] = winner
-        solver_block["repaired"] = solver_block.get("repaired", 0) + plan.repaired
-        times = {**solver_block["times"], "seconds": seconds, "greedy_seconds": greedy_seconds / len(instances)}
-        if ascent is not None:
-            times["compile_seconds"] += ascent[i].compile_seconds
-            times["improve_seconds"] = ascent[i].seconds
-        solver_block["times"] = times
-        rollouts = r.rollouts + (ascent[i].simulations * settings["improve_batch_rollouts"] if ascent is not None else 0)
-        solver_block["rollouts_total"] = rollouts
-        document, report = checked_document(inst, plan, solver_block)
+        info = r.info.replace(winner=winner, repaired=r.info.repaired + plan.repaired, times=times, details=details)
+        document, report = checked_document(inst, plan, info.as_dict())
         results.append(dataclasses.replace(r, document=document, report=report, winner=winner, seconds=seconds, rollouts=rollouts,
-                                           compile_seconds=times["compile_seconds"]))
+                                           compile_seconds=times["compile_seconds"], info=info))
     return results

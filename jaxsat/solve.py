@@ -1,228 +1,86 @@
-"""Solve many instances: bucket, stack, one compiled batched search per bucket, then check.
-
-This is the glue between the JAX search and the files a user gets: every schedule returned here has
-been realised in float64 and passed the NumPy checker, and carries the checker's value.
+"""`jaxsat solve` as a library call: files in, a folder of checked schedules out. It only composes
+parts: load and validate (results.folder) -> join the process group (parallel.processes) -> start
+the devices (parallel.devices) -> reuse what is already solved -> the memory guard (memory.py) ->
+the pipeline (pipeline.py) -> write, summarise, print.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import gc
-import time
-import zlib
+import sys
 from dataclasses import dataclass
-from functools import partial
+from pathlib import Path
 from typing import Sequence
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-from jax.sharding import PartitionSpec
-
-from .check import CheckReport
-from .instance import Instance
-from .padding import group_by_bucket, pad_instance, stack_problems
-from .parallel.layout import Layout, choose_layout, pad_rows, shard
-from .provenance import runtime_info
-from .schedule import checked_document, decode_actions, plan_value, realize
-from .search import SearchConfig, batched_advance, new_tree
+from .errors import FlagError
+from .memory import check_memory
+from .parallel.devices import DeviceError, configure
+from .parallel.processes import ProcessError, ProcessGroup, barrier, join, leave, share
+from .pipeline import solve_instances
+from .results import Progress, RunStatus, load_all, rebuild_summary, remove_stale_temporaries, reusable, write_results
+from .settings import Settings
 
 
-def instance_key(seed: int, name: str) -> jax.Array:
-    """PRNG key of one instance: depends on the seed and the instance's name only, never on
-    which other files are solved alongside it or in which order."""
-    return jax.random.fold_in(jax.random.PRNGKey(seed), zlib.crc32(name.encode()) & 0x7FFFFFFF)
+@dataclass(frozen=True)
+class SolveRequest:
+    files: Sequence[Path]
+    out: Path
+    settings: Settings
+    config_file: Path | None = None
+    force: bool = False  # re-solve instances already in `out`
+    quiet: bool = False  # no progress line
+    max_memory_gib: float | None = None  # None: 75 % of RAM (memory.py)
+    group: ProcessGroup = ProcessGroup(None)
+    join_timeout_s: float = 60.0
 
 
-@dataclass
-class SolveResult:
-    instance: Instance
-    document: dict  # the checked `jaxsat.schedule.v1` document
-    report: CheckReport  # the checker's verdict on `document`
-    winner: str  # "tree" or "incumbent"
-    rollouts: int  # random rollouts spent on this instance
-    seconds: float  # this instance's share of its batch's search time
-    compile_seconds: float  # compile time of its bucket (0 when reused)
-    bucket: tuple[int, int, int]
-    simulations: int = 0  # simulations its search ran (with a time limit: as many as fitted)
+def start_devices(command: str, requested: int | None) -> int:
+    """Fix the XLA device count before JAX's backend starts (parallel/devices.py)."""
+    try:
+        return configure(requested)
+    except DeviceError as e:
+        raise FlagError(f"jaxsat {command}", "--devices", str(e)) from None
 
 
-# Compiled searches, one per (config less c, batch and bucket shape), shared by every Solver in
-# the process. c, the first and the last simulation are arguments: one compile serves every c and
-# every budget up to `config.simulations` (the tree's capacity).
-_EXECUTABLES: dict = {}
+def solve_files(request: SolveRequest, status: RunStatus) -> int:
+    """Solve `request.files` into `request.out` (this process' share of them, with a group)."""
+    instances = load_all(request.files, request.out)
+    group = request.group
+    try:
+        join(group, timeout_s=max(1, int(round(request.join_timeout_s))))  # before the backend starts
+    except ProcessError as e:
+        raise FlagError("jaxsat solve", e.flag, str(e)) from None
+    settings = request.settings.replace(devices=start_devices("solve", request.settings.devices))
+    try:
+        return _solve_share(request, settings, share(instances, group), status)
+    finally:
+        leave(group)
 
 
-def compiled_search(config: SearchConfig, problems, keys, layout: Layout | None = None):
-    """((new trees, advance), compile seconds; 0 when reused) for these shapes.
-
-    new_trees(problems) -> [K] empty trees; advance(problems, keys, trees, start, stop, c) ->
-    (trees, SearchOutput) after simulations start..stop-1 (see search.batched_advance). With a
-    multi-device `layout` both run under shard_map (parallel/layout.py); K is already padded."""
-    layout = layout or choose_layout(problems.task.shape[0], 1)
-    static = dataclasses.replace(config, c=0.0, lane_shards=layout.lane_shards)
-    signature = (static, problems.task.shape, problems.profit.shape, layout)
-    if signature in _EXECUTABLES:
-        return _EXECUTABLES[signature], 0.0
-    t0 = time.perf_counter()
-    batch, whole = layout.batch_spec, PartitionSpec()
-    make_trees = shard(layout, jax.vmap(partial(new_tree, config=static)), batch, batch)
-    new_trees = jax.jit(make_trees).lower(problems).compile()
-    trees = jax.eval_shape(make_trees, problems)
-    scalar = jax.ShapeDtypeStruct((), jnp.int32)
-    step = shard(layout, partial(batched_advance, config=static), (batch, batch, batch, whole, whole, whole), (batch, batch))
-    advance = (
-        jax.jit(step)
-        .lower(problems, keys, trees, scalar, scalar, jax.ShapeDtypeStruct((), jnp.float32))
-        .compile()
-    )
-    _EXECUTABLES[signature] = (new_trees, advance)
-    return _EXECUTABLES[signature], time.perf_counter() - t0
-
-
-def release_compiled() -> None:
-    """Drop every compiled search of this process. Each executable holds its own mapped code
-    sections; a long sweep over many shapes (jaxsat experiment) releases them per set so the
-    process stays under the kernel's map limit (vm.max_map_count)."""
-    _EXECUTABLES.clear()
-    jax.clear_caches()
-    gc.collect()
-
-
-@dataclass
-class Solver:
-    """Solves lists of instances with one search configuration and seed."""
-
-    config: SearchConfig
-    seed: int = 0
-
-    # With `shape`, every instance is padded to that one bucket (M, W, N) instead of its own, so
-    # callers that solve changing sets of similar instances (improve.orbit_ascent) compile once.
-    shape: tuple[int, int, int] | None = None
-    # XLA devices each bucket's search is laid out over (parallel/layout.py); the same seed gives
-    # the same schedules for any number.
-    devices: int = 1
-
-    def _groups(self, instances: Sequence[Instance]) -> dict:
-        return {self.shape: list(range(len(instances)))} if self.shape else group_by_bucket(instances)
-
-    def solve(self, instances: Sequence[Instance]) -> list[SolveResult]:
-        """Solve every instance with `config.simulations` simulations; results in input order."""
-        return self.solve_anytime(instances, [self.config.simulations])[self.config.simulations]
-
-    def solve_anytime(self, instances: Sequence[Instance], budgets: Sequence[int]) -> dict[int, list[SolveResult]]:
-        """{budget: results in input order} from one search per instance, read out after each budget
-        (simulations, each <= config.simulations). Each result equals a search run with exactly that
-        budget; its seconds are the search time spent up to that point."""
-        budgets = sorted(set(budgets))
-        if not budgets or budgets[0] < 1 or budgets[-1] > self.config.simulations:
-            raise ValueError(f"budgets must lie in 1..{self.config.simulations}, got {budgets}")
-        results: dict[int, list] = {b: [None] * len(instances) for b in budgets}
-        c = jnp.float32(self.config.c)
-        for bucket, members in self._groups(instances).items():
-            problems, keys, (new_trees, advance), compile_s = self.compiled_bucket(instances, bucket, members)
-            t0 = time.perf_counter()
-            trees = new_trees(problems)
-            done = 0
-            for budget in budgets:
-                trees, out = jax.block_until_ready(advance(problems, keys, trees, jnp.int32(done), jnp.int32(budget), c))
-                seconds = (time.perf_counter() - t0) / len(members)
-                done = budget
-                self._finish_bucket(results[budget], instances, members, out, bucket, seconds, compile_s, budget)
-        return results
-
-    def solve_timed(self, instances: Sequence[Instance], time_limit: float, progress=None) -> list[SolveResult]:
-        """Search until `time_limit` seconds of search time are spent over the whole call (compile
-        excluded), `config.simulations` (the tree's capacity) is reached, or no simulation can change
-        a result; results in input order. Each bucket gets a share of the time in proportion to
-        its instances. The compiled search runs in chunks and the clock is read between them; a
-        result equals a fixed-budget search with the simulations it reports (anytime)."""
-        results: list = [None] * len(instances)
-        c = jnp.float32(self.config.c)
-        groups = self._groups(instances)
-        spent, left = 0.0, len(instances)
-        for number, (bucket, members) in enumerate(groups.items(), 1):
-            problems, keys, (new_trees, advance), compile_s = self.compiled_bucket(instances, bucket, members)
-            share = max(0.0, time_limit - spent) * len(members) / left
-            t0 = time.perf_counter()
-            trees = new_trees(problems)
-            done, chunk = 0, 1
-            while True:
-                stop = min(self.config.simulations, done + chunk)
-                tc = time.perf_counter()
-                trees, out = jax.block_until_ready(advance(problems, keys, trees, jnp.int32(done), jnp.int32(stop), c))
-                now = time.perf_counter()
-                per_simulation = (now - tc) / (stop - done)
-                done = stop
-                if progress is not None:
-                    progress(bucket=number, buckets=len(groups), instances=len(members), simulations=done,
-                             best=float(np.mean(np.asarray(out.incumbent_value)[: len(members)])), elapsed=spent + now - t0,
-                             limit=time_limit, rollouts=done * self.config.batch_rollouts * len(members))
-                remaining = t0 + share - now
-                if done >= self.config.simulations or remaining <= 0 or bool(np.all(np.asarray(out.finished)[: len(members)])):
-                    break
-                # Chunks of at most ~0.25 s and never past the deadline: the limit is kept within a
-                # chunk's time, and reading the clock costs one host round trip per chunk.
-                chunk = int(max(1, min(0.25, remaining) / max(per_simulation, 1e-9)))
-            seconds = time.perf_counter() - t0
-            spent += seconds
-            left -= len(members)
-            self._finish_bucket(results, instances, members, out, bucket, seconds / len(members), compile_s, done, time_limit)
-        return results
-
-    def compiled_bucket(self, instances: Sequence[Instance], bucket, members: list[int]):
-        """(problems, keys, (new_trees, advance), compile seconds) of one bucket's members (rows
-        beyond len(members) are padding for the device layout, never read). `jaxsat bench` times
-        the same set-up."""
-        layout = choose_layout(len(members), self.devices)
-        rows = pad_rows(members, layout.padded)
-        problems = stack_problems([pad_instance(instances[i], bucket) for i in rows])
-        keys = jnp.stack([instance_key(self.seed, instances[i].name) for i in rows])
-        return (problems, keys, *compiled_search(self.config, problems, keys, layout))
-
-    def _finish_bucket(self, results: list, instances, members: list[int], out, bucket, seconds: float, compile_s: float,
-                       simulations: int, time_limit: float | None = None) -> None:
-        """Write each member's checked result (row `row` of the batched `out`) into `results`."""
-        out = jax.tree.map(np.asarray, out)
-        for row, i in enumerate(members):
-            one = jax.tree.map(lambda x: x[row], out)
-            results[i] = self._finish(instances[i], one, bucket, len(members), seconds, compile_s, simulations, time_limit)
-
-    def _finish(self, inst: Instance, out, bucket, batch: int, seconds: float, compile_s: float, simulations: int,
-                time_limit: float | None = None) -> SolveResult:
-        end_action = bucket[1]
-        candidates = {}
-        for name, actions in (("tree", out.tree_actions), ("incumbent", out.incumbent_actions)):
-            plan = realize(inst, decode_actions(inst, actions, end_action))
-            candidates[name] = (plan, plan_value(inst, plan))
-        # Keep the better by the checker's value; the tree's path on ties.
-        winner = max(candidates, key=lambda n: (candidates[n][1], n == "tree"))
-        plan = candidates[winner][0]
-        cfg = self.config
-        solver = {
-            "name": "jaxsat-mcts",
-            "variant": cfg.variant,
-            "c": cfg.c,
-            "simulations": simulations,
-            "batch_rollouts": cfg.batch_rollouts,
-            "kernel": cfg.kernel,
-            "rollout_policy": cfg.rollout_policy,
-            "commit_every": cfg.commit_every,
-            "simulation_capacity": cfg.simulations,
-            "time_limit": time_limit,
-            "rollouts": simulations * cfg.batch_rollouts,
-            "seed": self.seed,
-            "winner": winner,
-            "tree_value": candidates["tree"][1],
-            "incumbent_value": candidates["incumbent"][1],
-            "search_value_float32": float(out.incumbent_value),
-            "repaired": plan.repaired,
-            "tree_nodes": int(out.nodes),
-            "tree_max_depth": int(out.max_depth),
-            "bucket": {"orbits": bucket[0], "windows": bucket[1], "tasks": bucket[2], "batch": batch},
-            "devices_used": self.devices,  # ("devices" below lists every device JAX has)
-            "times": {"search_seconds": seconds, "compile_seconds": compile_s},
-            **runtime_info(),
-        }
-        document, report = checked_document(inst, plan, solver)
-        return SolveResult(inst, document, report, winner, solver["rollouts"], seconds, compile_s, bucket, simulations)
+def _solve_share(request: SolveRequest, settings: Settings, instances, status: RunStatus) -> int:
+    out, group = request.out, request.group
+    removed = remove_stale_temporaries(out)
+    todo, reused = reusable(instances, out, settings, request.force)
+    check_memory(todo, settings, request.max_memory_gib)
+    status.note = (f"{reused} schedule(s) in {out}/ were already finished; none written by this run"
+                   if reused else "no schedule was written")
+    progress = Progress(enabled=not request.quiet and sys.stderr.isatty())
+    try:
+        results = solve_instances(todo, settings, progress) if todo else []
+    finally:
+        progress.close()
+    extra = {"config_file": str(request.config_file) if request.config_file else None}
+    if group.distributed:
+        extra["processes"] = {"count": group.count, "index": group.index}
+    write_results(results, out, settings.normalize, settings.as_dict(), status, reused, summary=not group.distributed, extra=extra)
+    barrier(group, "jaxsat-solve-written")
+    if group.distributed and group.index == 0:
+        rebuild_summary(out)
+    compile_s = sum({r.bucket: r.compile_seconds for r in results}.values())
+    total = sum(r.seconds for r in results)
+    limit = f" of {settings.time_limit:g} s allowed" if settings.time_limit is not None else ""
+    notes = [f"{reused} already solved with these settings, skipped"] if reused else []
+    notes += [f"{removed} stale temporary file(s) removed"] if removed else []
+    print(f"\n{len(results)} schedules checked and written to {out}/ "
+          f"(search {total:.2f} s{limit}, compile {compile_s:.2f} s, {settings.devices} device(s))"
+          + "".join(f"; {n}" for n in notes))
+    return 0

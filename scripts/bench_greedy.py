@@ -23,7 +23,7 @@ from reference import plain_greedy_windows  # noqa: E402
 
 from jaxsat.check import expected_value  # noqa: E402
 from jaxsat.generate import SETS, generate_instance  # noqa: E402
-from jaxsat.greedy import greedy_windows  # noqa: E402
+from jaxsat.baselines.greedy import greedy_windows  # noqa: E402
 
 
 def main() -> int:

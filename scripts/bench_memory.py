@@ -13,10 +13,10 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
-from jaxsat.bench import tree_bytes
+from jaxsat.core.tree import tree_bytes
 from jaxsat.generate import generate_instance
-from jaxsat.padding import bucket_shape, pad_instance, stack_problems
-from jaxsat.search import SearchConfig, batched_search
+from jaxsat.problem import bucket_shape, pad_instance, stack_problems
+from jaxsat.core.search import SearchConfig, batched_search
 
 GIB = 2**30
 
@@ -39,4 +39,4 @@ for SET in ("9-10", "9-60", "21-200", "42-200", "15-500"):
         one, four = compiled_bytes(shape, 1, config), compiled_bytes(shape, 4, config)
         per = max((four - one) / 3, 1)
         fit = int((24 * GIB - (one - per)) // per)
-        print(f"| {SET} | {shape} | {s} | {tree_bytes(shape, s) / 2**20:.2f} | {one / 2**20:.1f} | {per / 2**20:.2f} | {fit:,} |")
+        print(f"| {SET} | {shape} | {s} | {tree_bytes(shape, s + 1) / 2**20:.2f} | {one / 2**20:.1f} | {per / 2**20:.2f} | {fit:,} |")

@@ -26,9 +26,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from jaxsat.config import DEFAULTS  # noqa: E402
+from jaxsat.settings import Settings  # noqa: E402
 from jaxsat.generate import generate_instance  # noqa: E402
-from jaxsat.greedy import solve_greedy  # noqa: E402
+from jaxsat.baselines.greedy import solve_greedy  # noqa: E402
 from jaxsat.instance import load_instance  # noqa: E402
 from jaxsat.pipeline import solve_instances  # noqa: E402
 from jaxsat.provenance import runtime_info  # noqa: E402
@@ -92,8 +92,8 @@ def main() -> int:
         greedy_seconds = (time.perf_counter() - t0) / len(instances)
         for config in args.configs:
             for seed in args.seeds:
-                settings = {**DEFAULTS, **ABLATION[config], "seed": seed, "time_limit": args.per_instance * len(instances),
-                            "devices": args.devices}
+                settings = Settings(**ABLATION[config], seed=seed, time_limit=args.per_instance * len(instances),
+                                    devices=args.devices)
                 t1 = time.perf_counter()
                 results = solve_instances(instances, settings)
                 wall = time.perf_counter() - t1

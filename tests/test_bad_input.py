@@ -242,7 +242,7 @@ def test_too_many_windows_refused_before_solving(tmp_path, capsys, monkeypatch):
 
     inst = generate_instance("9-20", 0, 0)
     path = write_instance(tmp_path / "i.json", inst)
-    monkeypatch.setattr("jaxsat.padding.MAX_ACTIONS", 16)
+    monkeypatch.setattr("jaxsat.results.folder.MAX_ACTIONS", 16)
     out = tmp_path / "out"
     assert main(["solve", str(path), "--out", str(out), *BUDGET]) == 2
     line = _one_line(capsys, str(path), "$.orbits", "at most 8 per orbit")

@@ -10,11 +10,11 @@ from reference import brute_force_optimum, plain_greedy_windows
 
 from jaxsat.check import check_schedule
 from jaxsat.cli import main
-from jaxsat.exact import solve_exact
+from jaxsat.baselines.exact import solve_exact
 from jaxsat.generate import generate_instance
-from jaxsat.greedy import greedy_until, greedy_windows, solve_greedy
+from jaxsat.baselines.greedy import greedy_until, greedy_windows, solve_greedy
 from jaxsat.instance import load_instance
-from jaxsat.solve import Solver
+from jaxsat.engine import Solver
 
 
 @pytest.mark.parametrize("model_kind", ["sets", "circuit"])
@@ -33,7 +33,7 @@ def test_window_sets_are_exactly_the_feasible_maximal_sets(tiny_instances):
     """Every enumerated set replays feasibly; every feasible set lies inside an enumerated one."""
     import itertools
 
-    from jaxsat.exact import orbit_window_sets
+    from jaxsat.baselines.exact import orbit_window_sets
     from jaxsat.schedule import realize_orbit
 
     for inst in tiny_instances[:12]:

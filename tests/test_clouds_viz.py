@@ -9,7 +9,7 @@ from conftest import FIXTURES
 from jaxsat.check import check_schedule, load_schedule
 from jaxsat.cli import main
 from jaxsat.clouds import DRAW_CHUNK, simulate
-from jaxsat.greedy import solve_greedy
+from jaxsat.baselines.greedy import solve_greedy
 from jaxsat.instance import load_instance
 
 HAND = FIXTURES / "hand-2x3.instance.json"

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from reference import orbit_sequence_feasible
 
-from jaxsat import env
+from jaxsat.core import env
 from jaxsat.check import check_schedule
-from jaxsat.padding import pad_instance
-from jaxsat.rollout import rollout
+from jaxsat.problem import pad_instance
+from jaxsat.core.rollout import rollout
 from jaxsat.schedule import decode_actions, realize, schedule_document
 
 BUCKET = (8, 8, 8)  # every tiny instance fits; one compile for the whole module

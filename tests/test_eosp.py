@@ -10,7 +10,7 @@ from reference import brute_force_optimum
 
 from jaxsat.check import check_schedule
 from jaxsat.cli import main
-from jaxsat.greedy import solve_greedy
+from jaxsat.baselines.greedy import solve_greedy
 from jaxsat.instance import InstanceError, load_instance, parse_instance
 from jaxsat.io import AttitudeModel, altitude_km, eosp_instance, read_eosp, setup_and_energy
 from jaxsat.io.eosp import estimate_period, revolution_of
@@ -177,10 +177,10 @@ def test_agile_windows_through_greedy_and_solve(tmp_path):
     inst = load_instance(out)
     assert any((o.latest_start > o.start).any() for o in inst.orbits)
     greedy = solve_greedy(inst).document
-    from jaxsat.solve import Solver
-    from jaxsat.config import DEFAULTS, search_config
+    from jaxsat.engine import Solver
+    from jaxsat.settings import Settings
 
-    solved = Solver(search_config(DEFAULTS | {"simulations": 16, "batch_rollouts": 32}), seed=0).solve([inst])[0].document
+    solved = Solver(Settings(simulations=16, batch_rollouts=32).search_config(), seed=0).solve([inst])[0].document
     assert main(["solve", str(out), "--simulations", "8", "--batch-rollouts", "16", "--improve-sweeps", "2",
                  "--out", str(tmp_path / "res"), "--quiet", "--no-cache"]) == 0
     pipeline = json.loads((tmp_path / "res" / f"{inst.name}.schedule.json").read_text())
@@ -223,7 +223,7 @@ def test_eosp_instance_function_round_trips(tmp_path):
 def test_exact_on_imported_agile_windows_equals_brute_force(tmp_path, model_kind):
     """CP-SAT applies to imported instances where they are small: its optimum on a tiny agile
     import equals the brute-force optimum (every subset, every order, earliest starts)."""
-    from jaxsat.exact import solve_exact
+    from jaxsat.baselines.exact import solve_exact
 
     src = tmp_path / "agile.pb"
     src.write_text(_agile_instance(np.random.default_rng(11), n_requests=5))

@@ -10,7 +10,7 @@ from reference import brute_force_optimum, random_tiny_instance
 
 from jaxsat.check import check_schedule
 from jaxsat.cli import main
-from jaxsat.experiment import load_experiment, load_sets, plan_cells, run_experiment
+from jaxsat.experiments import load_experiment, load_sets, plan_cells, run_experiment
 from jaxsat.instance import load_instance
 
 TABLES = ("table2_exploration", "table3_budgets_9_orbit", "table4_budgets_all_sets", "table5_comparison_value",
@@ -202,8 +202,8 @@ def test_shipped_configs_load_and_plan(name):
 
 
 def test_resume_keeps_finished_cells_and_reruns_the_rest(config_file, tmp_path):
-    from jaxsat.experiment import ROW_COLUMNS
-    from jaxsat.report import csv_text
+    from jaxsat.experiments.plan import ROW_COLUMNS
+    from jaxsat.results.files import csv_text
 
     cfg = load_experiment(config_file, quick=True)
     cfg["experiment"]["seeds"] = [0]

@@ -19,16 +19,15 @@ from reference import brute_force_optimum
 
 from jaxsat.check import check_schedule, expected_value
 from jaxsat.cli import main
-from jaxsat.config import DEFAULTS
 from jaxsat.generate import generate_instance
-from jaxsat.greedy import solve_greedy
+from jaxsat.baselines.greedy import solve_greedy
 from jaxsat.improve import orbit_ascent, orbit_share, orbit_subproblem
 from jaxsat.pipeline import solve_instances
-from jaxsat.solve import Solver
+from jaxsat.engine import Solver
+from jaxsat.settings import Settings
 
 # Small budgets shared by these tests (compiled searches are reused across them).
-FAST = {**DEFAULTS, "simulations": 64, "batch_rollouts": 64, "improve_simulations": 64, "improve_batch_rollouts": 32,
-        "improve_sweeps": 6}
+FAST = Settings(simulations=64, batch_rollouts=64, improve_simulations=64, improve_batch_rollouts=32, improve_sweeps=6)
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +71,7 @@ def test_progressive_commitment_finds_every_optimum(tiny_instances, optima):
 
 
 def test_pipeline_finds_every_optimum(tiny_instances, optima):
-    results = solve_instances(tiny_instances, {**FAST, "variant": "max"})
+    results = solve_instances(tiny_instances, FAST.replace(variant="max"))
     values = np.array([r.report.value for r in results])
     assert all(check_schedule(r.instance, r.document).feasible for r in results)
     np.testing.assert_allclose(values, optima, rtol=1e-9)
@@ -99,7 +98,7 @@ def test_pipeline_never_below_its_stages(nine_orbit, tiny_instances):
 
 def test_value_never_drops_as_the_budget_grows(nine_orbit):
     inst = nine_orbit[:1]
-    values = [solve_instances(inst, {**FAST, "improve_sweeps": sweeps})[0].report.value for sweeps in (1, 2, 4, 8)]
+    values = [solve_instances(inst, FAST.replace(improve_sweeps=sweeps))[0].report.value for sweeps in (1, 2, 4, 8)]
     assert all(b >= a - 1e-9 for a, b in zip(values, values[1:])), values
     runs = Solver(dataclasses.replace(SMALL, commit_every=8), seed=0).solve_anytime(inst, [16, 64, 256])
     anytime = [runs[b][0].report.value for b in (16, 64, 256)]

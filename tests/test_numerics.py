@@ -14,11 +14,11 @@ from conftest import FIXTURES, SMALL
 from reference import brute_force_optimum
 
 from jaxsat.check import check_schedule
-from jaxsat.exact import solve_exact
-from jaxsat.greedy import greedy_windows, solve_greedy
+from jaxsat.baselines.exact import solve_exact
+from jaxsat.baselines.greedy import greedy_windows, solve_greedy
 from jaxsat.instance import instance_to_json, parse_instance
 from jaxsat.numerics import TIME_TOL
-from jaxsat.solve import Solver
+from jaxsat.engine import Solver
 
 EPOCH = 1_700_000_000.0
 

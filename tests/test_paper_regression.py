@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 from conftest import FIXTURES
 
-from jaxsat.config import load_config, search_config
+from jaxsat.settings import Settings
 from jaxsat.instance import load_instance
-from jaxsat.solve import Solver
+from jaxsat.engine import Solver
 
 ROOT = Path(__file__).parent.parent
 RECORD = json.loads((FIXTURES / "paper" / "paper-schedules-14b862e.json").read_text())
@@ -18,12 +18,12 @@ RECORD = json.loads((FIXTURES / "paper" / "paper-schedules-14b862e.json").read_t
 
 @pytest.mark.parametrize("variant", ["avg", "max"])
 def test_paper_configs_reproduce_recorded_schedules(variant):
-    settings = load_config(ROOT / "configs" / f"paper-{variant}.toml")
-    config = search_config(settings)
+    settings = Settings.from_file(ROOT / "configs" / f"paper-{variant}.toml")
+    config = settings.search_config()
     assert config.commit_every == 0 and config.rollout_policy == "uniform"
-    assert settings["warm_start"] == "none" and settings["improve"] == "none"
+    assert settings.warm_start == "none" and settings.improve == "none"
     instances = [load_instance(ROOT / f) for f in RECORD["instances"]]
-    results = Solver(config, seed=settings["seed"]).solve(instances)
+    results = Solver(config, seed=settings.seed).solve(instances)
     for r in results:
         want = RECORD["schedules"][variant][r.instance.name]
         got = [[o["window"] for o in seq] for seq in r.document["orbits"]]

@@ -34,8 +34,8 @@ def test_two_devices_equal_one_schedule_for_schedule():
         import jax
         jax.config.update("jax_num_cpu_devices", 2)
         from jaxsat.generate import generate_instance
-        from jaxsat.search import SearchConfig
-        from jaxsat.solve import Solver
+        from jaxsat.core.search import SearchConfig
+        from jaxsat.engine import Solver
         insts = [generate_instance("9-10", i, 0) for i in range(3)]
         for variant, policy in (("max", "uniform"), ("avg", "density")):
             cfg = SearchConfig(variant=variant, simulations=24, batch_rollouts=45, rollout_policy=policy)
@@ -115,7 +115,7 @@ def test_two_processes_equal_one(one_process, tmp_path):
     counts = [o[0].count(".json") + o[0].count("_s0_") for o in outputs]
     assert all(c > 0 for c in counts)
     docs = [json.loads(p.read_text()) for p in tmp_path.glob("*.schedule.json")]
-    assert sorted(d["solver"]["config"]["processes"]["index"] for d in docs) == [0, 0, 1]
+    assert sorted(d["solver"]["processes"]["index"] for d in docs) == [0, 0, 1]
 
 
 @pytest.mark.parametrize(
@@ -156,7 +156,7 @@ def test_bench_reports_devices_and_cpu_time():
         jax.config.update("jax_num_cpu_devices", 2)
         from jaxsat.bench import run_bench
         from jaxsat.instance import load_instance
-        from jaxsat.search import SearchConfig
+        from jaxsat.core.search import SearchConfig
         inst = load_instance("{SET_9_10[0]}")
         cfg = SearchConfig(simulations=4, batch_rollouts=64, rollout_policy="uniform")
         for d in (1, 2):

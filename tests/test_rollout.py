@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 from conftest import FIXTURES, SMALL
 
-from jaxsat import env
+from jaxsat.core import env
 from jaxsat.generate import generate_instance
 from jaxsat.instance import load_instance
-from jaxsat.padding import pad_instance
-from jaxsat.rollout import action_scores, batch_rollout_values, choose, reference_rollout_values, rollout, rollout_seed
-from jaxsat.solve import Solver
+from jaxsat.problem import pad_instance
+from jaxsat.core.kernel import batch_rollout_values
+from jaxsat.core.rollout import action_scores, choose, reference_rollout_values, rollout, rollout_seed
+from jaxsat.engine import Solver
 
 # Chi-square critical values at p = 0.001 by degrees of freedom (standard tables).
 CHI2_CRITICAL = {1: 10.83, 2: 13.82, 3: 16.27, 4: 18.47, 5: 20.52, 6: 22.46, 7: 24.32, 8: 26.12}
@@ -86,7 +87,7 @@ def test_search_same_schedule_with_either_kernel(tiny_instances):
     instances = tiny_instances[:6] + [load_instance(FIXTURES / "hand-2x3.instance.json"), generate_instance("9-10", 1, 0)]
     config = dataclasses.replace(SMALL, simulations=64)
     fast = Solver(config, seed=1).solve(instances)
-    reference = Solver(dataclasses.replace(config, kernel="reference"), seed=1).solve(instances)
+    reference = Solver(config, seed=1, kernel="reference").solve(instances)
     for a, b in zip(fast, reference):
         assert a.document["orbits"] == b.document["orbits"]
         assert a.document["expected_value"] == b.document["expected_value"]

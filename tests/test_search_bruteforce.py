@@ -10,7 +10,7 @@ import pytest
 from conftest import SMALL
 from reference import brute_force_optimum
 
-from jaxsat.solve import Solver
+from jaxsat.engine import Solver
 
 # Average-UCT follows visits, not the best value, so its own path may fall short of the optimum.
 # Measured at this budget over seeds 0-2: returned >= 0.937 x optimum per instance and >= 0.995 in

@@ -14,9 +14,9 @@ from jaxsat.check import check_schedule
 from jaxsat.cli import main
 from jaxsat.generate import generate_instance
 from jaxsat.instance import load_instance
-from jaxsat.padding import bucket_shape, pad_instance, stack_problems
-from jaxsat.search import batched_search
-from jaxsat.solve import Solver, instance_key
+from jaxsat.problem import bucket_shape, pad_instance, stack_problems
+from jaxsat.core.search import batched_search
+from jaxsat.engine import Solver, instance_key
 
 CLI_BUDGET = ["--simulations", str(SMALL.simulations), "--batch-rollouts", str(SMALL.batch_rollouts)]
 
@@ -107,7 +107,12 @@ def test_config_file_and_flag_precedence(files, tmp_path):
     docs = _solve(files[:1], tmp_path / "out", "--config", str(cfg), "--c", "5")
     solver = next(iter(docs.values()))["solver"]
     assert (solver["variant"], solver["c"], solver["seed"]) == ("avg", 5.0, 4)
-    assert solver["config"]["config_file"] == str(cfg)
+    assert solver["config_file"] == str(cfg)
+    # the stored settings are exactly the typed settings' keys, with the values this run resolved
+    from jaxsat.settings import Settings
+
+    assert set(solver["config"]) == set(Settings().as_dict())
+    assert (solver["config"]["variant"], solver["config"]["c"], solver["config"]["seed"]) == ("avg", 5.0, 4)
 
 
 @pytest.mark.parametrize(
@@ -154,7 +159,7 @@ def test_anytime_budgets_equal_separate_searches(tiny_instances):
 
 
 def test_exploration_coefficient_does_not_recompile():
-    from jaxsat import solve as solve_module
+    from jaxsat.engine import compiled as solve_module
 
     insts = [generate_instance("9-30", i, 0) for i in range(2)]
     Solver(SMALL, seed=0).solve(insts)

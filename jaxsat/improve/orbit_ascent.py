@@ -31,13 +31,13 @@ from typing import Sequence
 import numpy as np
 
 from ..check import expected_value
-from ..exact import orbit_window_sets
-from ..greedy import greedy_until
+from ..baselines.exact import orbit_window_sets
+from ..baselines.greedy import greedy_until
+from ..core.search import SearchConfig
+from ..engine import Solver
 from ..instance import Instance
-from ..padding import bucket_shape
+from ..problem import bucket_shape
 from ..schedule import realize_orbit
-from ..search import SearchConfig
-from ..solve import Solver
 from .subproblem import orbit_share, orbit_subproblem, outside_failure, window_gains
 
 # Enumeration limits for the exact best response: beyond these an orbit goes to the search. An

@@ -13,17 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..check import failure_product
 from ..instance import Instance
 
 
 def outside_failure(inst: Instance, windows: list[list[int]], k: int) -> np.ndarray:
     """[n] float64: per task, the probability that every observation outside orbit k fails."""
-    fail = np.ones(inst.num_tasks)
-    for other, (orbit, seq) in enumerate(zip(inst.orbits, windows)):
-        if other != k:
-            for j in seq:
-                fail[orbit.task[j]] *= 1.0 - orbit.p[j]
-    return fail
+    return failure_product(inst, windows, skip_orbit=k)
 
 
 def window_gains(inst: Instance, windows: list[list[int]], k: int) -> np.ndarray:

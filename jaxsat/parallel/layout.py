@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
@@ -65,3 +66,21 @@ def shard(layout: Layout, fn, in_specs, out_specs):
     # check_vma off: after the lane all_gather, values are replicated although the checker cannot
     # tell (they depend on axis_index through the lane slice).
     return jax.shard_map(fn, mesh=layout.mesh, in_specs=in_specs, out_specs=out_specs, check_vma=False)
+
+
+def split_lanes(evaluate, shards: int):
+    """The search's rollout step (`core.search.Evaluate`) with each expansion's B lanes split over
+    `shards` devices of the "lanes" layout: each device runs its ceil(B / D) lanes (the last lane
+    repeated as padding) and an all_gather returns all B in lane order, so the values, and
+    everything computed from them, equal the one-device ones. Called inside `shard`."""
+    if shards == 1:
+        return evaluate
+
+    def split(problem, state, lane_keys):
+        b = lane_keys.shape[0]
+        per = -(-b // shards)
+        lanes = jax.lax.axis_index(AXIS) * per + jnp.arange(per)
+        local = evaluate(problem, state, lane_keys[jnp.minimum(lanes, b - 1)])
+        return jax.lax.all_gather(local, AXIS, tiled=True)[:b]
+
+    return split

@@ -20,7 +20,7 @@ def pyplot():
 
 def save_png(fig, out: Path, dpi: int = 110) -> None:
     """Render `fig` to PNG in memory and write it atomically (never a half-written picture); close it."""
-    from ..report import write_atomic
+    from ..results.files import write_atomic
 
     buf = io.BytesIO()
     fig.savefig(buf, dpi=dpi, format="png")

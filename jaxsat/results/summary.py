@@ -1,55 +1,19 @@
-"""Writing results: atomic files, `summary.csv`, and the table printed after a solve."""
+"""`summary.csv` and the tables printed after a solve, always rebuilt from the schedule files in
+the output folder (so an interrupted or repeated run never leaves a summary that disagrees with
+the files), and `jaxsat report`'s per-folder means."""
 
 from __future__ import annotations
 
 import csv
-import io
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
+from ..errors import InstanceError
+from .files import csv_text, write_atomic
+
 SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "simulations", "seconds", "feasible", "winner")
 _REQUIRED_COLUMNS = ("instance", "variant", "value", "rollouts", "seconds", "feasible", "winner")  # older files lack simulations
-
-
-TEMP_SUFFIX = ".jaxsat-tmp"  # write_atomic's temporary files: `.NAME.XXXXXXXX.jaxsat-tmp`
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def write_atomic(path: Path, text: str | bytes) -> None:
-    """Write `text` (or bytes, e.g. a PNG) to `path` through a temporary file and a rename: never a
-    half-written file. The file gets the usual mode (0666 less the umask), not the temporary 0600."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
-    data = text.encode("utf-8") if isinstance(text, str) else text
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_json(path: Path, data: dict) -> None:
-    write_atomic(path, json.dumps(data, indent=1, allow_nan=False) + "\n")  # strict JSON: no NaN or Infinity
-
-
-def csv_text(rows: Sequence[dict], columns: Sequence[str]) -> str:
-    """`rows` as CSV with these columns (keys outside them are left out)."""
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n", extrasaction="ignore")
-    writer.writeheader()
-    writer.writerows(rows)
-    return buf.getvalue()
 
 
 def summary_csv(rows: Sequence[dict]) -> str:
@@ -67,8 +31,6 @@ def table(rows: Sequence[dict], columns: Sequence[str] = SUMMARY_COLUMNS) -> str
 
 def summarize_folders(folders: Sequence[Path]) -> list[dict]:
     """One row per `solve --out` folder: mean value and seconds over its summary.csv."""
-    from .instance import InstanceError
-
     rows = []
     for folder in folders:
         path = Path(folder) / "summary.csv"
@@ -98,35 +60,6 @@ def summarize_folders(folders: Sequence[Path]) -> list[dict]:
     return rows
 
 
-def remove_stale_temporaries(folder: Path) -> int:
-    """Delete the temporary files an interrupted (killed) run left in `folder`; returns how many."""
-    count = 0
-    for tmp in Path(folder).glob(f".*{TEMP_SUFFIX}") if Path(folder).is_dir() else []:
-        tmp.unlink(missing_ok=True)
-        count += 1
-    return count
-
-
-def check_output_folder(out: Path, names: Sequence[str]) -> None:
-    """Refuse, before any work, an output folder that cannot take the files a run will write:
-    not a folder, not writable, or holding a folder where a schedule or summary.csv must go."""
-    from .instance import InstanceError
-
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InstanceError(str(out), "--out", "exists and is not a folder")
-    ancestor = out
-    while not ancestor.exists():
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise InstanceError(str(out), "--out", f"{ancestor} is not a folder")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise InstanceError(str(out), "--out", f"{ancestor} is not writable")
-    for name in [f"{n}.schedule.json" for n in names] + ["summary.csv"]:
-        if (out / name).is_dir():
-            raise InstanceError(str(out / name), "--out", "is a folder; a result file must be written there")
-
-
 def rebuild_summary(out: Path) -> list[dict]:
     """Rewrite `out/summary.csv` from every schedule file in `out`; returns its rows."""
     rows = folder_summary_rows(out)
@@ -137,8 +70,6 @@ def rebuild_summary(out: Path) -> list[dict]:
 def folder_summary_rows(out: Path) -> list[dict]:
     """summary.csv rows rebuilt from every schedule file in `out` (so a re-run into a folder, or an
     interrupted one, never leaves a summary that disagrees with the files)."""
-    from .instance import InstanceError
-
     rows = []
     for path in sorted(Path(out).glob("*.schedule.json")):
         try:

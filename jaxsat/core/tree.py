@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from . import env
-from .padding import Problem
+from ..problem import Problem
 
 NO_NODE = -1
 
@@ -126,3 +126,14 @@ def path_actions(tree: Tree, node: chex.Array, length: int) -> chex.Array:
     out = jnp.full(length, NO_NODE, jnp.int32)
     _, out = jax.lax.while_loop(lambda c: tree.parent[c[0]] != NO_NODE, body, (node, out))
     return out
+
+
+def tree_bytes(shape: tuple[int, int, int], capacity: int) -> int:
+    """Bytes of one instance's tree (every [T, ...] field above) for a bucket shape (M, W, N) and
+    `capacity` nodes: what `jaxsat bench` reports and the memory guard (memory.py) counts."""
+    _, w, n = shape
+    a = w + 1
+    per_node = 4 * 7 + 8  # visits, value_sum, value_max, parent, action, depth, best_leaf; best_key
+    per_node += 4 * a + a + 1  # children, legal, solved
+    per_node += 4 * 5 + 1 + w + 4 * n  # state: orbit, last, time, memory, energy, done, used, fail
+    return capacity * per_node

@@ -12,21 +12,11 @@ import statistics
 from pathlib import Path
 from typing import Callable
 
-from .report import csv_text, write_atomic
+from ..results.files import csv_text, write_atomic
+from ..viz.bars import plot_percent_bars
+from .plan import Pick, Row, budget_sims, comparison_sims, is_mcts_row
 
-Row = dict
-Pick = Callable[[Row], bool]
 MISSING = "-"
-
-
-def is_mcts_row(variant: str, policy: str, c: float, sims: int | None = None, solver: str = "mcts") -> Pick:
-    def pick(r: Row) -> bool:
-        return (
-            r["solver"] == solver and r["variant"] == variant and r["rollout_policy"] == policy
-            and float(r["c"]) == float(c) and (sims is None or int(r["simulations"]) == sims)
-        )
-
-    return pick
 
 
 def _per_seed_means(rows: list[Row], set_name: str, size: int, pick: Pick, column: str = "value") -> list[float]:
@@ -84,7 +74,6 @@ class Table:
 
 
 def _budget_table(name, title, cfg, sets, rows, set_names) -> Table:
-    from .experiment import _budget_sims
 
     bu = cfg["budgets"]
     labels = [f"{v} S{j + 1}" for v in bu["variants"] for j in range(len(bu["simulations"]))]
@@ -93,7 +82,7 @@ def _budget_table(name, title, cfg, sets, rows, set_names) -> Table:
             "simulation budgets in the `simulations` column (the paper: 1M / 5M / 10M rollouts).")
     table = Table(name, title, note, ["simulations"] + labels)
     for s in set_names:
-        sims = _budget_sims(cfg, s)
+        sims = budget_sims(cfg, s)
         cells = ["/".join(map(str, sims))]
         for v in bu["variants"]:
             cells += [_stat(rows, s, len(sets[s]), is_mcts_row(v, bu["rollout_policy"], bu["c"], n)) for n in sims]
@@ -103,16 +92,15 @@ def _budget_table(name, title, cfg, sets, rows, set_names) -> Table:
 
 def _comparison_columns(cfg) -> list[tuple[str, Callable[[str], Pick]]]:
     """(label, set -> row filter) of every solver compared per set."""
-    from .experiment import _comparison_sims
 
     comp = cfg["comparison"]
     cols = [
-        (e["name"], lambda s, e=e: is_mcts_row(e["variant"], e["rollout_policy"], e["c"], _comparison_sims(cfg, e, s)))
+        (e["name"], lambda s, e=e: is_mcts_row(e["variant"], e["rollout_policy"], e["c"], comparison_sims(cfg, e, s)))
         for e in comp["mcts"]
     ]
     if comp["rollout_only"]:
         first = comp["mcts"][0]
-        cols.append(("rollout-only", lambda s: is_mcts_row("rollout", first["rollout_policy"], first["c"], _comparison_sims(cfg, first, s), solver="rollout")))
+        cols.append(("rollout-only", lambda s: is_mcts_row("rollout", first["rollout_policy"], first["c"], comparison_sims(cfg, first, s), solver="rollout")))
     if comp["greedy"]:
         cols.append(("greedy", lambda s: lambda r: r["solver"] == "greedy"))
     cols.append(("CP-SAT same time", lambda s: lambda r: r["solver"] == "cpsat-time"))
@@ -232,32 +220,6 @@ def percent_of_best(cfg: dict, sets: dict, rows: list[Row], set_names: list[str]
     return out
 
 
-def write_figure(path: Path, title: str, set_names: list[str], series: dict[str, list[float | None]]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(set_names) + 2) + 1.8, 4.2))
-    width = 0.8 / max(1, len(series))
-    for n, (label, values) in enumerate(series.items()):
-        xs = [i + (n - (len(series) - 1) / 2) * width for i in range(len(set_names))]
-        ax.bar(xs, [v if v is not None else 0.0 for v in values], width, label=label)
-    lows = [v for vs in series.values() for v in vs if v is not None]
-    ax.set_ylim(max(0.0, min(lows, default=0.0) - 5.0), 100.5)
-    ax.set_xticks(range(len(set_names)), set_names)
-    ax.set_ylabel("% of best known value")
-    ax.set_title(title)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-
-
 def write_all(cfg: dict, sets: dict, rows: list[Row], errors: list[dict], out: Path) -> None:
     """Every table as CSV and Markdown, both figures, and results.md joining them."""
     tables = build_tables(cfg, sets, rows)
@@ -277,6 +239,6 @@ def write_all(cfg: dict, sets: dict, rows: list[Row], errors: list[dict], out: P
     for fig in ("figure4", "figure5"):
         names = cfg["comparison"][f"{fig}_sets"]
         title = f"{'Figure 4' if fig == 'figure4' else 'Figure 5'}: % of best known, " + ", ".join(names)
-        write_figure(out / f"{fig}_best_known.png", title, names, percent_of_best(cfg, sets, rows, names))
+        plot_percent_bars(out / f"{fig}_best_known.png", title, names, percent_of_best(cfg, sets, rows, names))
         parts.append(f"![{title}]({fig}_best_known.png)\n")
     write_atomic(out / "results.md", "\n".join(parts))

@@ -13,7 +13,7 @@ import chex
 import jax
 import jax.numpy as jnp
 
-from .padding import Problem
+from ..problem import Problem
 
 
 @chex.dataclass(frozen=True)

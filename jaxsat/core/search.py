@@ -4,7 +4,7 @@ One simulation, top to bottom:
   1. select: from the root, follow UCT (unvisited legal children first, in random order) until an
      unexpanded action or a terminal node;
   2. expand: write the new child into slot `simulation + 1`;
-  3. evaluate: B uniformly random rollouts from it, run as one vectorised batch;
+  3. evaluate: B random rollouts from it, run as one vectorised batch (`evaluate`);
   4. back up: every ancestor gains B visits and the B values' sum (average) and keeps the best value
      with the key of the rollout that reached it (max).
 
@@ -14,56 +14,59 @@ meaning for raw-profit values. The final path follows most visits (avg) or highe
 tree goes on, and is completed by replaying the best rollout seen below where it stops. The best
 rollout of the whole run (the incumbent, the root's best) is returned too; callers keep the better.
 
-`search` is pure and unbatched; `batched_search` vmaps it over instances at one visible edge.
+What is fixed where:
+- `SearchConfig` is the algorithm: variant, c, simulations (the tree's capacity), B, the rollout
+  policy, progressive commitment. Everything but c shapes the compiled code; c is always passed as
+  a traced scalar, so one compile serves every c (c is left out of the config's equality and hash).
+- `evaluate(problem, state, lane_keys) -> [B] values` is the implementation of step 3: the fused
+  kernel or the plain reference (`evaluator`), and, for several devices, the lane split of
+  `parallel/layout.py` wrapped around it. The search itself knows nothing of devices.
+
+`search` is pure and unbatched; `batched_search` and `batched_advance` vmap it over instances at one
+visible edge.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import partial
+from typing import Callable
 
 import chex
 import jax
 import jax.numpy as jnp
 
+from ..problem import Problem
 from . import env
-from .padding import Problem
-from .parallel.layout import AXIS as LANE_AXIS
-from .rollout import POLICIES, batch_rollout_values, end_when_stuck, reference_rollout_values, rollout
+from .kernel import batch_rollout_values
+from .rollout import POLICIES, end_when_stuck, reference_rollout_values, rollout
 from .tree import NO_NODE, Tree, add_child, backup, init_tree, node_state, path_actions
+from .variants import VARIANTS, Variant, variant
 
-VARIANTS = ("avg", "max", "rollout")  # "rollout": no tree, the best of S x B rollouts from the root
+# [B] values of B rollouts from `state`, one per lane key ([B, 2]).
+Evaluate = Callable[[Problem, env.State, chex.Array], chex.Array]
 ROLLOUT_KERNELS = {"fast": batch_rollout_values, "reference": reference_rollout_values}
 
 
 @dataclass(frozen=True)
 class SearchConfig:
-    """Static search settings (part of the compiled function's identity)."""
+    """The search algorithm. Everything but `c` is static (part of the compiled function's identity)."""
 
-    variant: str = "max"  # "avg", "max", or the tree-less baseline "rollout"
-    c: float = 10.0  # UCT exploration coefficient, in units of raw profit
-    simulations: int = 256  # tree expansions per instance
+    variant: str = "max"  # "avg", "max", or the tree-less baseline "rollout" (variants.py)
+    c: float = field(default=10.0, compare=False)  # UCT exploration, in units of raw profit; traced, never compiled in
+    simulations: int = 256  # tree expansions per instance (the tree's capacity)
     batch_rollouts: int = 512  # random rollouts per expansion (B)
-    kernel: str = "fast"  # rollout implementation: "fast" or the plain "reference" (same results)
     rollout_policy: str = "density"  # "uniform" (the paper's) or "density" (see rollout.py)
     commit_every: int = 0  # progressive commitment: re-root after this many simulations; 0 = one tree (the paper's)
-    lane_shards: int = 1  # devices each expansion's B lanes are split over (set by the "lanes" layout, parallel/layout.py)
 
     def __post_init__(self):
-        if self.variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
-        if self.kernel not in ROLLOUT_KERNELS:
-            raise ValueError(f"kernel must be one of {tuple(ROLLOUT_KERNELS)}, got {self.kernel!r}")
+        variant(self.variant)  # a clear error for an unknown name; settings.py validates the rest
         if self.rollout_policy not in POLICIES:
             raise ValueError(f"rollout_policy must be one of {POLICIES}, got {self.rollout_policy!r}")
-        if self.simulations < 1 or self.batch_rollouts < 1:
-            raise ValueError("simulations and batch_rollouts must be >= 1")
-        if self.lane_shards < 1:
-            raise ValueError(f"lane_shards must be >= 1, got {self.lane_shards!r}")
-        if self.commit_every < 0:
-            raise ValueError(f"commit_every must be >= 0, got {self.commit_every!r}")
-        if not self.c >= 0:
-            raise ValueError(f"c must be >= 0, got {self.c!r}")
+
+    @property
+    def rules(self) -> Variant:
+        return VARIANTS[self.variant]
 
 
 @chex.dataclass(frozen=True)
@@ -79,34 +82,34 @@ class SearchOutput:
     finished: chex.Array  # [] bool, no further simulation can change the result (committed to the end, or solved)
 
 
-def _child_scores(tree: Tree, node: chex.Array, config: SearchConfig, c: chex.Array) -> tuple[chex.Array, chex.Array]:
-    """UCT scores of `node`'s expanded children ([A], -inf elsewhere) and its unvisited legal mask.
-    `c` is the exploration coefficient as a traced scalar (one compile serves every c)."""
+def evaluator(policy: str, kernel: str = "fast") -> Evaluate:
+    """Step 3 on one device: `kernel` ("fast" or the plain "reference": the same values) with `policy`."""
+    if kernel not in ROLLOUT_KERNELS:
+        raise ValueError(f"kernel must be one of {tuple(ROLLOUT_KERNELS)}, got {kernel!r}")
+    return partial(ROLLOUT_KERNELS[kernel], policy=policy)
+
+
+def _child_scores(tree: Tree, node: chex.Array, rules: Variant, c: chex.Array) -> tuple[chex.Array, chex.Array]:
+    """UCT scores of `node`'s expanded children ([A], -inf elsewhere) and its unvisited legal mask."""
     children = tree.children[node]
     expanded = children >= 0
     n_child = jnp.maximum(jnp.where(expanded, tree.visits[children], 0), 1).astype(jnp.float32)
     n_parent = jnp.maximum(tree.visits[node], 1).astype(jnp.float32)
-    if config.variant == "avg":
-        exploit = tree.value_sum[children] / n_child
-    else:
-        exploit = tree.value_max[children]
-    scores = exploit + c * jnp.sqrt(jnp.log(n_parent) / n_child)
+    scores = rules.exploit(tree, children, n_child) + c * jnp.sqrt(jnp.log(n_parent) / n_child)
     legal = tree.legal[node]
     open_ = expanded & legal
-    if config.variant == "max":
-        # A solved subtree's W is exact: visiting it again cannot change the result (avg keeps
-        # revisiting, since its final choice is by visit counts).
+    if rules.prunes_solved:
         open_ &= ~tree.solved[children]
     return jnp.where(open_, scores, -jnp.inf), legal & ~expanded
 
 
-def select(tree: Tree, key: chex.PRNGKey, config: SearchConfig, c: chex.Array):
+def select(tree: Tree, key: chex.PRNGKey, rules: Variant, c: chex.Array):
     """Descend from the root. Returns (node, action, expand): expand `action` at `node`, or, if
-    `expand` is False, `node` is terminal and is evaluated again."""
+    `expand` is False, `node` is terminal (or there is no tree) and is evaluated again."""
 
     def body(carry):
         node, _, _, _ = carry
-        scores, unvisited = _child_scores(tree, node, config, c)
+        scores, unvisited = _child_scores(tree, node, rules, c)
         # Unvisited children score +inf; ties among them are broken uniformly at random.
         noise = jax.random.uniform(jax.random.fold_in(key, tree.depth[node]), scores.shape)
         action = jnp.where(
@@ -119,20 +122,22 @@ def select(tree: Tree, key: chex.PRNGKey, config: SearchConfig, c: chex.Array):
         return next_node, action, expand, stop
 
     root = tree.root
-    if config.variant == "rollout":  # no tree: every simulation evaluates the root again
+    if not rules.uses_tree:
         return root, jnp.int32(0), jnp.bool_(False)
-    # A solved root (max variant) means the tree holds every schedule: nothing left to expand, and
-    # the simulation only adds rollouts from the root.
-    finished = tree.state.done[root] | (tree.solved[root] if config.variant == "max" else False)
+    # A solved root (max) means the tree holds every schedule: nothing left to expand, and the
+    # simulation only adds rollouts from the root.
+    finished = tree.state.done[root] | rules.solved(tree, root)
     start = (root, jnp.int32(0), jnp.bool_(False), finished)
-    node, action, expand, _ = jax.lax.while_loop(lambda c: ~c[3], body, start)
+    node, action, expand, _ = jax.lax.while_loop(lambda carry: ~carry[3], body, start)
     return node, action, expand
 
 
-def simulate(problem: Problem, key: chex.PRNGKey, config: SearchConfig, c: chex.Array, sim: chex.Array, tree: Tree) -> Tree:
+def simulate(problem: Problem, key: chex.PRNGKey, config: SearchConfig, evaluate: Evaluate, c: chex.Array,
+             sim: chex.Array, tree: Tree) -> Tree:
     """One select / expand / B rollouts / backup step, writing node `sim + 1`."""
+    rules = config.rules
     select_key, rollout_key = jax.random.split(jax.random.fold_in(key, sim))
-    node, action, expand = select(tree, select_key, config, c)
+    node, action, expand = select(tree, select_key, rules, c)
     new = sim + 1
     # Write the child unconditionally (an unexpanded slot is never read) and link it only when
     # expanding: a lax.cond here would, under vmap, copy the whole tree every simulation.
@@ -142,70 +147,43 @@ def simulate(problem: Problem, key: chex.PRNGKey, config: SearchConfig, c: chex.
     leaf = jnp.where(expand, new, node)
 
     lane_keys = jax.random.split(rollout_key, config.batch_rollouts)
-    values = _rollout_values(problem, node_state(tree, leaf), lane_keys, config)
+    values = evaluate(problem, node_state(tree, leaf), lane_keys)
     best = jnp.argmax(values)
     tree = backup(tree, leaf, config.batch_rollouts, jnp.sum(values), values[best], lane_keys[best])
-    if config.commit_every and config.variant != "rollout":
-        tree = commit(tree, config, due=(sim + 1) % config.commit_every == 0)
+    if config.commit_every and rules.uses_tree:
+        tree = commit(tree, rules, due=(sim + 1) % config.commit_every == 0)
     return tree
 
 
-def _rollout_values(problem: Problem, state, lane_keys: chex.Array, config: SearchConfig) -> chex.Array:
-    """[B] rollout values from `state`. Split over `config.lane_shards` devices, each runs its
-    ceil(B / D) lanes (the last lane repeated as padding) and an all_gather returns all B in lane
-    order, so the values, and everything computed from them, equal the one-device ones."""
-    kernel = ROLLOUT_KERNELS[config.kernel]
-    if config.lane_shards == 1:
-        return kernel(problem, state, lane_keys, config.rollout_policy)
-    b = lane_keys.shape[0]
-    per = -(-b // config.lane_shards)
-    lanes = jax.lax.axis_index(LANE_AXIS) * per + jnp.arange(per)
-    local = kernel(problem, state, lane_keys[jnp.minimum(lanes, b - 1)], config.rollout_policy)
-    return jax.lax.all_gather(local, LANE_AXIS, tiled=True)[:b]
+def _best_child(tree: Tree, node: chex.Array, rules: Variant) -> tuple[chex.Array, chex.Array, chex.Array]:
+    """(children [A], rank [A] masked to expanded children, the best child) of `node`."""
+    children = tree.children[node]
+    rank = jnp.where(children >= 0, rules.rank(tree, children), -jnp.inf)
+    return children, rank, children[jnp.argmax(rank)]
 
 
-def commit(tree: Tree, config: SearchConfig, due: chex.Array) -> Tree:
+def commit(tree: Tree, rules: Variant, due: chex.Array) -> Tree:
     """Progressive commitment: move the root to its best child (max: highest W; avg: most visits),
     keeping that child's subtree, when `due`, when the root is solved (max: its W is exact) or when
     the root's only legal action is expanded (a forced move teaches the search nothing). Repeated
     until the episode ends, the tree decides the whole schedule, not just its first actions; node 0
     keeps the incumbent, so the returned value never drops."""
     root = tree.root
-    children = tree.children[root]
-    expanded = children >= 0
-    stat = tree.visits[children].astype(jnp.float32) if config.variant == "avg" else tree.value_max[children]
-    best = children[jnp.argmax(jnp.where(expanded, stat, -jnp.inf))]
+    children, _, best = _best_child(tree, root, rules)
     forced = jnp.sum(tree.legal[root]) == 1
-    solved = tree.solved[root] if config.variant == "max" else False
-    move = (due | forced | solved) & jnp.any(expanded) & ~tree.state.done[root]
+    move = (due | forced | rules.solved(tree, root)) & jnp.any(children >= 0) & ~tree.state.done[root]
     return tree.replace(root=jnp.where(move, best, root))
 
 
-def final_node(tree: Tree, config: SearchConfig) -> chex.Array:
+def final_node(tree: Tree, rules: Variant) -> chex.Array:
     """From the root (node 0, or the committed node: the path above it is already decided), follow
-    most visits (avg) or highest best-value W (max) while the tree goes on.
-
-    For max the tree "ends" where no child holds the node's own W: that best rollout left the tree
-    at this node, so descending further would trade it for a worse one.
-    """
-
-    def ranks(node):
-        children = tree.children[node]
-        expanded = children >= 0
-        stat = tree.visits[children].astype(jnp.float32) if config.variant == "avg" else tree.value_max[children]
-        return children, jnp.where(expanded, stat, -jnp.inf)
+    most visits (avg) or highest W (max) while the tree goes on (`Variant.goes_on`)."""
 
     def goes_on(node):
-        children, rank = ranks(node)
-        if config.variant == "avg":
-            return jnp.any(children >= 0)
-        return jnp.max(rank) >= tree.value_max[node]
+        children, rank, _ = _best_child(tree, node, rules)
+        return rules.goes_on(tree, node, children, rank)
 
-    def body(node):
-        children, rank = ranks(node)
-        return children[jnp.argmax(rank)]
-
-    return jax.lax.while_loop(goes_on, body, tree.root)
+    return jax.lax.while_loop(goes_on, lambda node: _best_child(tree, node, rules)[2], tree.root)
 
 
 def complete(problem: Problem, tree: Tree, node: chex.Array, config: SearchConfig) -> chex.Array:
@@ -224,18 +202,18 @@ def new_tree(problem: Problem, config: SearchConfig) -> Tree:
     return init_tree(problem, config.simulations + 1, end_when_stuck(config.rollout_policy))
 
 
-def run_simulations(
-    problem: Problem, key: chex.PRNGKey, config: SearchConfig, tree: Tree, start: chex.Array, stop: chex.Array, c: chex.Array
-) -> Tree:
+def run_simulations(problem: Problem, key: chex.PRNGKey, config: SearchConfig, evaluate: Evaluate, tree: Tree,
+                    start: chex.Array, stop: chex.Array, c: chex.Array) -> Tree:
     """Simulations start..stop-1 (stop <= config.simulations). Simulation s depends only on the
     tree and fold_in(key, s), so running 0..a then a..b gives exactly the tree of running 0..b:
     one search yields the result of every smaller budget along the way (anytime)."""
-    return jax.lax.fori_loop(start, stop, partial(simulate, problem, key, config, c), tree)
+    return jax.lax.fori_loop(start, stop, partial(simulate, problem, key, config, evaluate, c), tree)
 
 
 def summarize(problem: Problem, tree: Tree, config: SearchConfig) -> SearchOutput:
     """The schedules a search returns from `tree` as it stands."""
-    end = final_node(tree, config)
+    rules = config.rules
+    end = final_node(tree, rules)
     return SearchOutput(
         tree_actions=complete(problem, tree, end, config),
         tree_value=tree.value_max[end],
@@ -243,29 +221,29 @@ def summarize(problem: Problem, tree: Tree, config: SearchConfig) -> SearchOutpu
         incumbent_value=tree.value_max[0],
         nodes=1 + jnp.sum(tree.children >= 0, dtype=jnp.int32),
         max_depth=jnp.max(jnp.where(tree.visits > 0, tree.depth, 0)),
-        finished=tree.state.done[tree.root] | (tree.solved[tree.root] if config.variant == "max" else False),
+        finished=tree.state.done[tree.root] | rules.solved(tree, tree.root),
     )
 
 
-def search(problem: Problem, key: chex.PRNGKey, config: SearchConfig) -> SearchOutput:
-    """Run `config.simulations` simulations on one (unbatched) padded problem."""
-    tree = run_simulations(problem, key, config, new_tree(problem, config), 0, config.simulations, jnp.float32(config.c))
+def search(problem: Problem, key: chex.PRNGKey, config: SearchConfig, evaluate: Evaluate | None = None) -> SearchOutput:
+    """Run `config.simulations` simulations on one (unbatched) padded problem with `config.c`."""
+    evaluate = evaluate or evaluator(config.rollout_policy)
+    tree = run_simulations(problem, key, config, evaluate, new_tree(problem, config), 0, config.simulations, jnp.float32(config.c))
     return summarize(problem, tree, config)
 
 
-def batched_search(problems: Problem, keys: chex.PRNGKey, config: SearchConfig) -> SearchOutput:
+def batched_search(problems: Problem, keys: chex.PRNGKey, config: SearchConfig, evaluate: Evaluate | None = None) -> SearchOutput:
     """`search` over a [K] batch of same-shape problems with [K, 2] keys."""
-    return jax.vmap(partial(search, config=config))(problems, keys)
+    return jax.vmap(partial(search, config=config, evaluate=evaluate))(problems, keys)
 
 
-def batched_advance(
-    problems: Problem, keys: chex.PRNGKey, trees: Tree, start: chex.Array, stop: chex.Array, c: chex.Array, config: SearchConfig
-) -> tuple[Tree, SearchOutput]:
+def batched_advance(problems: Problem, keys: chex.PRNGKey, trees: Tree, start: chex.Array, stop: chex.Array, c: chex.Array,
+                    config: SearchConfig, evaluate: Evaluate) -> tuple[Tree, SearchOutput]:
     """[K] trees after simulations start..stop-1, and what the search returns at that point.
     start, stop and c are scalars shared by the batch (traced: one compile per config and shape)."""
 
     def one(problem, key, tree):
-        tree = run_simulations(problem, key, config, tree, start, stop, c)
+        tree = run_simulations(problem, key, config, evaluate, tree, start, stop, c)
         return tree, summarize(problem, tree, config)
 
     return jax.vmap(one)(problems, keys, trees)

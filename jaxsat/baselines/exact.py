@@ -43,10 +43,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .numerics import TIME_TOL, budget_tolerance
-from .instance import Instance
-from .provenance import runtime_info
-from .schedule import checked_document, realize
+from ..instance import Instance
+from ..numerics import TIME_TOL, budget_tolerance
+from ..schedule import checked_document, realize
+from ..solver_info import SolverInfo
 
 
 # A scaled value within `snap` of an integer is that integer (decimal inputs such as 0.1 s, and the
@@ -85,6 +85,14 @@ class ExactResult:
     seconds: float
     relaxed_tasks: list[int] = field(default_factory=list)
     model: str = "circuit"  # which orbit model was used: "sets" or "circuit"
+
+    def lines(self, name: str, time_limit: float) -> list[str]:
+        """What `jaxsat exact` prints about the result."""
+        note = f" (relaxed objective for {len(self.relaxed_tasks)} tasks: bound only)" if self.relaxed_tasks else ""
+        if self.status == "UNKNOWN":
+            note += f"; no solution within {time_limit:g} s: the schedule written is empty"
+        bound = f"{self.bound:.6f}" if self.bound == self.bound else "none"
+        return [f"{name}: status {self.status}, value {self.value:.6f}, best bound {bound}, {self.seconds:.2f} s, {self.model} model{note}"]
 
 
 def solve_exact(
@@ -192,26 +200,29 @@ def solve_exact(
         windows = [[] for _ in inst.orbits]
         bound = float("nan")
     plan = realize(inst, windows)
-    solver_info = {
-        "name": "cp-sat",
-        "model": used_model,
-        "window_sets": sum(len(ws) for ws in window_sets) if window_sets is not None else None,
-        "status": status,
-        "objective": solver.ObjectiveValue() / value_scale if code in (cp_model.OPTIMAL, cp_model.FEASIBLE) else None,
-        "best_bound": bound if np.isfinite(bound) else None,  # strict JSON: no NaN
-        "relaxed_tasks": relaxed,
-        "time_limit": time_limit,
-        "deterministic_time": deterministic,
-        "workers": workers,
-        "seed": seed,
-        "time_scale": time_scale,
-        "value_scale": value_scale,
-        "repaired": plan.repaired,
-        "times": {"solve_seconds": seconds, "build_seconds": build_seconds},
-        **runtime_info(),
-    }
-    solver_info["versions"] = {**solver_info["versions"], "ortools": _ortools_version()}
-    document, report = checked_document(inst, plan, solver_info)
+    info = SolverInfo(
+        name="cp-sat",
+        variant="cp-sat",
+        winner="cp-sat",
+        seed=seed,
+        repaired=plan.repaired,
+        times={"solve_seconds": seconds, "build_seconds": build_seconds},
+        details={
+            "model": used_model,
+            "window_sets": sum(len(ws) for ws in window_sets) if window_sets is not None else None,
+            "status": status,
+            "objective": solver.ObjectiveValue() / value_scale if code in (cp_model.OPTIMAL, cp_model.FEASIBLE) else None,
+            "best_bound": bound if np.isfinite(bound) else None,  # strict JSON: no NaN
+            "relaxed_tasks": relaxed,
+            "time_limit": time_limit,
+            "deterministic_time": deterministic,
+            "workers": workers,
+            "time_scale": time_scale,
+            "value_scale": value_scale,
+        },
+        versions={"ortools": _ortools_version()},
+    )
+    document, report = checked_document(inst, plan, info.as_dict())
     return ExactResult(document, status, report.value, bound, seconds, relaxed, used_model)
 
 

@@ -24,9 +24,12 @@ import time
 
 import numpy as np
 
-from .instance import Instance, Orbit
-from .numerics import TIME_TOL, budget_tolerance
-from .schedule import realize, realize_orbit
+from ..check import failure_product
+from ..engine.solver import SolveResult
+from ..instance import Instance, Orbit
+from ..numerics import TIME_TOL, budget_tolerance
+from ..schedule import checked_document, realize, realize_orbit
+from ..solver_info import SolverInfo
 
 
 def _fits(orbit: Orbit, seq: list[int]) -> tuple[bool, float, float]:
@@ -95,10 +98,7 @@ def greedy_until(inst: Instance, deadline: float | None, start: list[list[int]] 
     `time.perf_counter()` value; None: never). A stopped schedule is feasible, only shorter.
     With `start` (feasible sequences per orbit) the insertion continues from that schedule."""
     seqs: list[list[int]] = [list(seq) for seq in start] if start is not None else [[] for _ in inst.orbits]
-    fail = np.ones(inst.num_tasks)
-    for o, seq in zip(inst.orbits, seqs):
-        for j in seq:
-            fail[o.task[j]] *= 1.0 - o.p[j]
+    fail = failure_product(inst, seqs)
     options = [best_insertions(o, seq) for o, seq in zip(inst.orbits, seqs)]  # per orbit ([W] position, [W] cost)
     tasks = [o.task for o in inst.orbits]
     while deadline is None or time.perf_counter() < deadline:
@@ -118,13 +118,9 @@ def greedy_until(inst: Instance, deadline: float | None, start: list[list[int]] 
 
 def solve_greedy(inst: Instance):
     """A checked `SolveResult` of the greedy schedule."""
-    from .provenance import runtime_info
-    from .schedule import checked_document
-    from .solve import SolveResult
-
     t0 = time.perf_counter()
     plan = realize(inst, greedy_windows(inst))
     seconds = time.perf_counter() - t0
-    solver = {"name": "greedy", "variant": "greedy", "repaired": plan.repaired, "times": {"seconds": seconds}, **runtime_info()}
-    document, report = checked_document(inst, plan, solver)
-    return SolveResult(inst, document, report, "greedy", 0, seconds, 0.0, None)
+    info = SolverInfo(name="greedy", variant="greedy", winner="greedy", repaired=plan.repaired, times={"seconds": seconds})
+    document, report = checked_document(inst, plan, info.as_dict())
+    return SolveResult(inst, document, report, "greedy", 0, seconds, 0.0, None, info=info)

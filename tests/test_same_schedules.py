@@ -1,0 +1,27 @@
+"""Behaviour kept through the restructuring: the default pipeline at a fixed budget gives, window for
+window, the schedules recorded before it (tests/fixtures/default-9-30-9ec8dc7.json, made at commit
+9ec8dc7 with the same settings), like the paper configurations' fixture (test_paper_regression.py)."""
+
+import json
+from pathlib import Path
+
+import pytest
+from conftest import FIXTURES
+
+from jaxsat.instance import load_instance
+from jaxsat.pipeline import solve_instances
+from jaxsat.settings import Settings
+
+ROOT = Path(__file__).parent.parent
+RECORD = json.loads((FIXTURES / "default-9-30-9ec8dc7.json").read_text())
+
+
+def test_default_pipeline_reproduces_recorded_schedules():
+    settings = Settings(**RECORD["settings"])
+    assert settings.warm_start == "greedy" and settings.improve == "orbits"  # the default pipeline
+    instances = [load_instance(ROOT / f) for f in RECORD["instances"]]
+    for r in solve_instances(instances, settings):
+        want = RECORD["schedules"][r.instance.name]
+        assert [[o["window"] for o in seq] for seq in r.document["orbits"]] == want["windows"], r.instance.name
+        assert r.report.value == pytest.approx(want["expected_value"], abs=1e-9)
+        assert r.winner == want["winner"]

@@ -4,12 +4,12 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: solve test test-all bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
+.PHONY: solve test test-all lint bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q -e '.[test,lint]'
 	touch $(STAMP)
 
 ## Solve the bundled sample set (9-10) and print the summary table.
@@ -19,6 +19,11 @@ solve: $(STAMP)
 ## The test suite (fast tests; CI runs this).
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+## ruff over the package, tests and scripts; mypy over the pure search (jaxsat/core). CI runs it.
+lint: $(STAMP)
+	$(BIN)/ruff check jaxsat tests scripts
+	$(BIN)/mypy
 
 ## Everything, slow tests included.
 test-all: $(STAMP)

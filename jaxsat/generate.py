@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import json
 import zlib
-from pathlib import Path
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 

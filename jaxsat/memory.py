@@ -11,7 +11,7 @@ and the options that lower it, instead of dying in the allocator minutes later.
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 from .core.tree import tree_bytes
 from .errors import FlagError

@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 from .baselines.greedy import greedy_until
-from .engine import SolveResult, Solver
+from .engine import Solver, SolveResult
 from .improve import orbit_ascent
 from .instance import Instance
 from .parallel.devices import resolve as resolve_devices

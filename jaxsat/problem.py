@@ -10,7 +10,7 @@ resolution even when the file counts seconds from midnight.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import chex
 import jax.numpy as jnp

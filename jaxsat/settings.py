@@ -12,9 +12,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 from .core.rollout import POLICIES
 from .core.search import SearchConfig
@@ -102,7 +103,7 @@ class Settings:
     # -- building ------------------------------------------------------------------------------
 
     @classmethod
-    def from_values(cls, values: Mapping[str, Any], error: Callable[[str, str], InputError], base: "Settings | None" = None) -> "Settings":
+    def from_values(cls, values: Mapping[str, Any], error: Callable[[str, str], InputError], base: Settings | None = None) -> Settings:
         """`base` (default: the defaults) with `values` applied; `error(key, message)` builds the
         exception for an unknown key or a bad value."""
         out = {}
@@ -116,7 +117,7 @@ class Settings:
         return dataclasses.replace(base or cls(), **out)
 
     @classmethod
-    def from_file(cls, path: str | Path, base: "Settings | None" = None) -> "Settings":
+    def from_file(cls, path: str | Path, base: Settings | None = None) -> Settings:
         """The `[solve]` table of a TOML file over `base`; a bad file names the file and the key."""
         file = str(path)
         data = read_toml(path)
@@ -129,13 +130,13 @@ class Settings:
         return cls.from_values(table, lambda key, msg: ConfigError(file, f"solve.{key}", msg), base)
 
     @classmethod
-    def resolve(cls, config_file: Path | None, flags: Mapping[str, Any], command: str = "solve") -> "Settings":
+    def resolve(cls, config_file: Path | None, flags: Mapping[str, Any], command: str = "solve") -> Settings:
         """Defaults < `config_file` < `flags` (those not None), each validated where it came from."""
         settings = cls.from_file(config_file) if config_file is not None else cls()
         given = {key: value for key, value in flags.items() if key in RULES and value is not None}
         return cls.from_values(given, lambda key, msg: FlagError(f"jaxsat {command}", flag_name(key), msg), settings)
 
-    def replace(self, **changes) -> "Settings":
+    def replace(self, **changes) -> Settings:
         return dataclasses.replace(self, **changes)
 
     # -- reading -------------------------------------------------------------------------------

@@ -7,9 +7,9 @@ the pipeline (pipeline.py) -> write, summarise, print.
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from .errors import FlagError
 from .memory import check_memory

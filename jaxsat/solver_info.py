@@ -25,10 +25,10 @@ class SolverInfo:
     details: dict = field(default_factory=dict)  # the solver's own fields (budgets, tree size, status, ...)
     versions: dict = field(default_factory=dict)  # extra package versions (e.g. ortools)
 
-    def replace(self, **changes) -> "SolverInfo":
+    def replace(self, **changes) -> SolverInfo:
         return dataclasses.replace(self, **changes)
 
-    def with_details(self, **details) -> "SolverInfo":
+    def with_details(self, **details) -> SolverInfo:
         return dataclasses.replace(self, details={**self.details, **details})
 
     def as_dict(self) -> dict:

@@ -19,11 +19,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from reference import plain_greedy_windows  # noqa: E402
-
+from jaxsat.baselines.greedy import greedy_windows  # noqa: E402
 from jaxsat.check import expected_value  # noqa: E402
 from jaxsat.generate import SETS, generate_instance  # noqa: E402
-from jaxsat.baselines.greedy import greedy_windows  # noqa: E402
+
+from reference import plain_greedy_windows  # noqa: E402
 
 
 def main() -> int:

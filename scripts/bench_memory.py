@@ -12,11 +12,10 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
-
+from jaxsat.core.search import SearchConfig, batched_search
 from jaxsat.core.tree import tree_bytes
 from jaxsat.generate import generate_instance
 from jaxsat.problem import bucket_shape, pad_instance, stack_problems
-from jaxsat.core.search import SearchConfig, batched_search
 
 GIB = 2**30
 

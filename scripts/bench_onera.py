@@ -87,7 +87,7 @@ def main() -> None:
                     record(solver, seconds, schedule_value(out), f"{status}, bound {bound}")
             except RuntimeError as e:
                 record("CP-SAT (equal wall)", float("nan"), float("nan"), str(e).splitlines()[-1][:120])
-    print(f"| requests | solver | value | vs greedy | seconds | note |\n|---|---|---|---|---|---|")
+    print("| requests | solver | value | vs greedy | seconds | note |\n|---|---|---|---|---|---|")
     greedy = {r["requests"]: r["value"] for r in rows if r["solver"] == "greedy"}
     for r in rows:
         rel = f"{100 * (r['value'] / greedy[r['requests']] - 1):+.2f} %" if r["value"] == r["value"] else "—"

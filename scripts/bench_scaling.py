@@ -15,8 +15,8 @@ from pathlib import Path
 
 from jaxsat.bench import run_bench
 from jaxsat.compile_cache import enable_compilation_cache
-from jaxsat.generate import generate_instance
 from jaxsat.core.search import SearchConfig
+from jaxsat.generate import generate_instance
 
 
 def point(set_name: str, instances: int, batch: int, simulations: int, repeats: int) -> dict:

@@ -26,12 +26,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from jaxsat.settings import Settings  # noqa: E402
-from jaxsat.generate import generate_instance  # noqa: E402
 from jaxsat.baselines.greedy import solve_greedy  # noqa: E402
+from jaxsat.generate import generate_instance  # noqa: E402
 from jaxsat.instance import load_instance  # noqa: E402
 from jaxsat.pipeline import solve_instances  # noqa: E402
 from jaxsat.provenance import runtime_info  # noqa: E402
+from jaxsat.settings import Settings  # noqa: E402
 
 # Each configuration is the default with the listed settings changed. Without the ascent the main
 # search gets the whole limit, so its tree capacity is raised to use it (65,536 nodes).
@@ -75,7 +75,6 @@ def main() -> int:
     ap.add_argument("--devices", type=int, default=None, help="XLA host devices (default, like the CLI: one per core)")
     args = ap.parse_args()
     import jax
-
     from jaxsat.parallel import available_cores
 
     args.devices = args.devices or available_cores()

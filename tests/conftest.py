@@ -9,10 +9,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))  # tests/reference.py
 
-from reference import random_tiny_instance  # noqa: E402
-
-from jaxsat.instance import instance_to_json, load_instance  # noqa: E402
 from jaxsat.core.search import SearchConfig  # noqa: E402
+from jaxsat.instance import instance_to_json, load_instance  # noqa: E402
+
+from reference import random_tiny_instance  # noqa: E402
 
 FIXTURES = Path(__file__).parent / "fixtures"
 

@@ -14,10 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import FIXTURES, write_instance
-
 from jaxsat.cli import main
-from jaxsat.instance import instance_to_json
+
+from conftest import FIXTURES, write_instance
 
 BUDGET = ["--simulations", "8", "--batch-rollouts", "8", "--improve-simulations", "8", "--improve-batch-rollouts", "8",
           "--improve-sweeps", "1"]

@@ -5,16 +5,16 @@ import json
 
 import numpy as np
 import pytest
-from conftest import FIXTURES, SMALL
-from reference import brute_force_optimum, plain_greedy_windows
-
+from jaxsat.baselines.exact import solve_exact
+from jaxsat.baselines.greedy import greedy_until, greedy_windows, solve_greedy
 from jaxsat.check import check_schedule
 from jaxsat.cli import main
-from jaxsat.baselines.exact import solve_exact
-from jaxsat.generate import generate_instance
-from jaxsat.baselines.greedy import greedy_until, greedy_windows, solve_greedy
-from jaxsat.instance import load_instance
 from jaxsat.engine import Solver
+from jaxsat.generate import generate_instance
+from jaxsat.instance import load_instance
+
+from conftest import FIXTURES, SMALL
+from reference import brute_force_optimum, plain_greedy_windows
 
 
 @pytest.mark.parametrize("model_kind", ["sets", "circuit"])

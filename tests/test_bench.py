@@ -2,9 +2,9 @@
 
 import json
 
-from conftest import FIXTURES
-
 from jaxsat.cli import main
+
+from conftest import FIXTURES
 
 KEYS = ("rollouts_per_s", "search_rollouts_per_s", "mctx_rollouts_per_s", "compile_s", "jax_version", "devices", "cpu_count")
 

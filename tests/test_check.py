@@ -13,10 +13,10 @@ import dataclasses
 import json
 
 import pytest
-from conftest import FIXTURES
-
 from jaxsat.check import check_schedule, expected_value
 from jaxsat.cli import main
+
+from conftest import FIXTURES
 
 
 @pytest.fixture

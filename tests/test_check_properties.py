@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
 from jaxsat.check import check_schedule
 from jaxsat.instance import parse_instance
 from jaxsat.numerics import BUDGET_ABS_TOL, BUDGET_REL_TOL, TIME_TOL

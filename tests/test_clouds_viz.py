@@ -4,13 +4,13 @@ import json
 
 import numpy as np
 import pytest
-from conftest import FIXTURES
-
+from jaxsat.baselines.greedy import solve_greedy
 from jaxsat.check import check_schedule, load_schedule
 from jaxsat.cli import main
 from jaxsat.clouds import DRAW_CHUNK, simulate
-from jaxsat.baselines.greedy import solve_greedy
 from jaxsat.instance import load_instance
+
+from conftest import FIXTURES
 
 HAND = FIXTURES / "hand-2x3.instance.json"
 HAND_SCHEDULE = FIXTURES / "hand-2x3.schedule.json"

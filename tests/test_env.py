@@ -5,13 +5,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from reference import orbit_sequence_feasible
-
-from jaxsat.core import env
 from jaxsat.check import check_schedule
-from jaxsat.problem import pad_instance
+from jaxsat.core import env
 from jaxsat.core.rollout import rollout
+from jaxsat.problem import pad_instance
 from jaxsat.schedule import decode_actions, realize, schedule_document
+
+from reference import orbit_sequence_feasible
 
 BUCKET = (8, 8, 8)  # every tiny instance fits; one compile for the whole module
 legal_fn = jax.jit(env.legal_actions)

@@ -5,15 +5,15 @@ import math
 
 import numpy as np
 import pytest
-from conftest import FIXTURES
-from reference import brute_force_optimum
-
+from jaxsat.baselines.greedy import solve_greedy
 from jaxsat.check import check_schedule
 from jaxsat.cli import main
-from jaxsat.baselines.greedy import solve_greedy
 from jaxsat.instance import InstanceError, load_instance, parse_instance
 from jaxsat.io import AttitudeModel, altitude_km, eosp_instance, read_eosp, setup_and_energy
 from jaxsat.io.eosp import estimate_period, revolution_of
+
+from conftest import FIXTURES
+from reference import brute_force_optimum
 
 TINY = FIXTURES / "eosp" / "tiny-2sat.pb"
 
@@ -187,8 +187,7 @@ def test_agile_windows_through_greedy_and_solve(tmp_path):
     for doc in (greedy, solved, pipeline):
         assert check_schedule(inst, doc).feasible
         for o, seq in zip(inst.orbits, doc["orbits"]):
-            ready = -math.inf
-            prev = None
+            ready, prev, prev_start = -math.inf, None, -math.inf
             for obs in seq:
                 j, s = obs["window"], obs["start"]
                 assert o.start[j] - 1e-6 <= s <= o.end[j] - o.duration[j] + 1e-6

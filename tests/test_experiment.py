@@ -5,13 +5,13 @@ import json
 
 import numpy as np
 import pytest
-from conftest import write_instance
-from reference import brute_force_optimum, random_tiny_instance
-
 from jaxsat.check import check_schedule
 from jaxsat.cli import main
 from jaxsat.experiments import load_experiment, load_sets, plan_cells, run_experiment
 from jaxsat.instance import load_instance
+
+from conftest import write_instance
+from reference import brute_force_optimum, random_tiny_instance
 
 TABLES = ("table2_exploration", "table3_budgets_9_orbit", "table4_budgets_all_sets", "table5_comparison_value",
           "table6_comparison_seconds", "gap_to_optimum")

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-
 from jaxsat.cli import main
 from jaxsat.generate import SETS, generate_instance
 from jaxsat.instance import load_instance

@@ -14,17 +14,17 @@ import time
 
 import numpy as np
 import pytest
-from conftest import SMALL, write_instance
-from reference import brute_force_optimum
-
+from jaxsat.baselines.greedy import solve_greedy
 from jaxsat.check import check_schedule, expected_value
 from jaxsat.cli import main
+from jaxsat.engine import Solver
 from jaxsat.generate import generate_instance
-from jaxsat.baselines.greedy import solve_greedy
 from jaxsat.improve import orbit_ascent, orbit_share, orbit_subproblem
 from jaxsat.pipeline import solve_instances
-from jaxsat.engine import Solver
 from jaxsat.settings import Settings
+
+from conftest import SMALL, write_instance
+from reference import brute_force_optimum
 
 # Small budgets shared by these tests (compiled searches are reused across them).
 FAST = Settings(simulations=64, batch_rollouts=64, improve_simulations=64, improve_batch_rollouts=32, improve_sweeps=6)

@@ -5,10 +5,10 @@ import json
 
 import numpy as np
 import pytest
-from conftest import FIXTURES
-
 from jaxsat.cli import main
 from jaxsat.instance import InstanceError, instance_to_json, load_instance, parse_instance
+
+from conftest import FIXTURES
 
 BASE = json.loads((FIXTURES / "hand-2x3.instance.json").read_text())
 

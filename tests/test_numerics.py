@@ -10,15 +10,15 @@ import json
 
 import numpy as np
 import pytest
-from conftest import FIXTURES, SMALL
-from reference import brute_force_optimum
-
-from jaxsat.check import check_schedule
 from jaxsat.baselines.exact import solve_exact
 from jaxsat.baselines.greedy import greedy_windows, solve_greedy
+from jaxsat.check import check_schedule
+from jaxsat.engine import Solver
 from jaxsat.instance import instance_to_json, parse_instance
 from jaxsat.numerics import TIME_TOL
-from jaxsat.engine import Solver
+
+from conftest import FIXTURES, SMALL
+from reference import brute_force_optimum
 
 EPOCH = 1_700_000_000.0
 

@@ -6,11 +6,11 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import FIXTURES
-
-from jaxsat.settings import Settings
-from jaxsat.instance import load_instance
 from jaxsat.engine import Solver
+from jaxsat.instance import load_instance
+from jaxsat.settings import Settings
+
+from conftest import FIXTURES
 
 ROOT = Path(__file__).parent.parent
 RECORD = json.loads((FIXTURES / "paper" / "paper-schedules-14b862e.json").read_text())

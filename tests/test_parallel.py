@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from jaxsat.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -30,7 +29,7 @@ def _python(code: str, timeout: float = 300) -> str:
 def test_two_devices_equal_one_schedule_for_schedule():
     """Both layouts: 3 instances on 2 devices (split, one padded copy) and 1 instance (its B = 45
     lanes split 23 + 22, the last lane repeated as padding), both variants, both policies."""
-    out = _python(f"""
+    out = _python("""
         import jax
         jax.config.update("jax_num_cpu_devices", 2)
         from jaxsat.generate import generate_instance

@@ -7,15 +7,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import FIXTURES, SMALL
-
 from jaxsat.core import env
-from jaxsat.generate import generate_instance
-from jaxsat.instance import load_instance
-from jaxsat.problem import pad_instance
 from jaxsat.core.kernel import batch_rollout_values
 from jaxsat.core.rollout import action_scores, choose, reference_rollout_values, rollout, rollout_seed
 from jaxsat.engine import Solver
+from jaxsat.generate import generate_instance
+from jaxsat.instance import load_instance
+from jaxsat.problem import pad_instance
+
+from conftest import FIXTURES, SMALL
 
 # Chi-square critical values at p = 0.001 by degrees of freedom (standard tables).
 CHI2_CRITICAL = {1: 10.83, 2: 13.82, 3: 16.27, 4: 18.47, 5: 20.52, 6: 22.46, 7: 24.32, 8: 26.12}

@@ -6,11 +6,11 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import FIXTURES
-
 from jaxsat.instance import load_instance
 from jaxsat.pipeline import solve_instances
 from jaxsat.settings import Settings
+
+from conftest import FIXTURES
 
 ROOT = Path(__file__).parent.parent
 RECORD = json.loads((FIXTURES / "default-9-30-9ec8dc7.json").read_text())

@@ -7,10 +7,10 @@ import dataclasses
 
 import numpy as np
 import pytest
+from jaxsat.engine import Solver
+
 from conftest import SMALL
 from reference import brute_force_optimum
-
-from jaxsat.engine import Solver
 
 # Average-UCT follows visits, not the best value, so its own path may fall short of the optimum.
 # Measured at this budget over seeds 0-2: returned >= 0.937 x optimum per instance and >= 0.995 in

@@ -8,15 +8,15 @@ import chex
 import jax
 import numpy as np
 import pytest
-from conftest import FIXTURES, SMALL, write_instance
-
 from jaxsat.check import check_schedule
 from jaxsat.cli import main
+from jaxsat.core.search import batched_search
+from jaxsat.engine import Solver, instance_key
 from jaxsat.generate import generate_instance
 from jaxsat.instance import load_instance
 from jaxsat.problem import bucket_shape, pad_instance, stack_problems
-from jaxsat.core.search import batched_search
-from jaxsat.engine import Solver, instance_key
+
+from conftest import FIXTURES, SMALL, write_instance
 
 CLI_BUDGET = ["--simulations", str(SMALL.simulations), "--batch-rollouts", str(SMALL.batch_rollouts)]
 

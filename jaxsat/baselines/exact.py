@@ -48,7 +48,6 @@ from ..numerics import TIME_TOL, budget_tolerance
 from ..schedule import checked_document, realize
 from ..solver_info import SolverInfo
 
-
 # A scaled value within `snap` of an integer is that integer (decimal inputs such as 0.1 s, and the
 # float64 noise of orbit-local times: t - origin carries the spacing of t); otherwise it is rounded
 # towards feasibility. Absolute, like every time comparison (numerics.py): a slack relative to the

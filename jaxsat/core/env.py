@@ -9,14 +9,17 @@ after the instance's last real orbit. Batching is done by callers with `vmap`.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import chex
 import jax
 import jax.numpy as jnp
 
 from ..problem import Problem
+from .arrays import array_dataclass
 
 
-@chex.dataclass(frozen=True)
+@array_dataclass
 class State:
     """Search state for one instance; W, N = padded windows per orbit and tasks."""
 
@@ -28,6 +31,10 @@ class State:
     used: chex.Array  # [W] bool, windows of this orbit already observed
     fail: chex.Array  # [N] float32, prod over observations so far of (1 - p) per task
     done: chex.Array  # [] bool, past the last orbit
+
+    if TYPE_CHECKING:
+
+        def replace(self, **changes) -> State: ...
 
 
 def num_actions(problem: Problem) -> int:

@@ -31,8 +31,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import env
 from ..problem import MAX_ACTIONS, Problem
+from . import env
 
 _STEP_MIX = np.uint32(0x9E3779B9)  # NumPy scalars: importing jaxsat must not start the JAX backend
 _ACTION_MIX = np.uint32(0x27D4EB2F)
@@ -107,7 +107,7 @@ def window_priority(policy: str, problem: Problem, k, fail, finish, now, memory,
 def choose_by_policy(policy: str, legal: chex.Array, scores: chex.Array, priority: chex.Array | None) -> chex.Array:
     """One rollout step's action ([..., A] legal and scores, [..., W] priority -> [...] int32)."""
     uniform = choose(legal, scores)
-    if policy == "uniform":
+    if policy == "uniform" or priority is None:
         return uniform
     candidate = legal[..., :-1] & ((scores[..., :-1] >> 31) == 1)
     # A non-negative float32's bits order like the float: pack the index into the low 12 bits (a

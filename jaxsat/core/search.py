@@ -28,9 +28,10 @@ visible edge.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
-from typing import Callable
+from typing import TYPE_CHECKING
 
 import chex
 import jax
@@ -38,6 +39,7 @@ import jax.numpy as jnp
 
 from ..problem import Problem
 from . import env
+from .arrays import array_dataclass
 from .kernel import batch_rollout_values
 from .rollout import POLICIES, end_when_stuck, reference_rollout_values, rollout
 from .tree import NO_NODE, Tree, add_child, backup, init_tree, node_state, path_actions
@@ -69,7 +71,7 @@ class SearchConfig:
         return VARIANTS[self.variant]
 
 
-@chex.dataclass(frozen=True)
+@array_dataclass
 class SearchOutput:
     """L = max episode length. A batch adds a leading [K]."""
 
@@ -80,6 +82,10 @@ class SearchOutput:
     nodes: chex.Array  # [] int32, nodes in the tree (root included)
     max_depth: chex.Array  # [] int32, deepest node
     finished: chex.Array  # [] bool, no further simulation can change the result (committed to the end, or solved)
+
+    if TYPE_CHECKING:
+
+        def replace(self, **changes) -> SearchOutput: ...
 
 
 def evaluator(policy: str, kernel: str = "fast") -> Evaluate:

@@ -10,17 +10,20 @@ which is enough to replay that rollout exactly.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import chex
 import jax
 import jax.numpy as jnp
 
-from . import env
 from ..problem import Problem
+from . import env
+from .arrays import array_dataclass
 
 NO_NODE = -1
 
 
-@chex.dataclass(frozen=True)
+@array_dataclass
 class Tree:
     """T = capacity (simulations + 1), A = actions (W + 1). A batch adds a leading [K]."""
 
@@ -37,6 +40,10 @@ class Tree:
     best_key: chex.Array  # [T, 2] uint32, that rollout's PRNG key
     state: env.State  # every field with a leading [T]: the env state at each node
     root: chex.Array  # [] int32, where selection starts: 0, or the last committed node (search.commit)
+
+    if TYPE_CHECKING:
+
+        def replace(self, **changes) -> Tree: ...
 
 
 def init_tree(problem: Problem, capacity: int, end_when_stuck: bool = False) -> Tree:

@@ -49,10 +49,12 @@ class Variant:
 
         avg: while there is an expanded child. max: while some child holds the node's own W; where
         none does, the best rollout left the tree at this node, and descending would trade it for
-        a worse one."""
+        a worse one. (Both need an expanded child: an unvisited node's W is -inf, like its
+        children's, and must not send the path to NO_NODE.)"""
+        expanded = jnp.any(children >= 0)
         if self.rank_by_visits:
-            return jnp.any(children >= 0)
-        return jnp.max(rank) >= tree.value_max[node]
+            return expanded
+        return expanded & (jnp.max(rank) >= tree.value_max[node])
 
 
 VARIANTS: dict[str, Variant] = {

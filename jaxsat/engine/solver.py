@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import time
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -144,7 +144,7 @@ class Solver:
         """Write each member's checked result (row `row` of the batched `out`) into `results`."""
         out = jax.tree.map(np.asarray, out)
         for row, i in enumerate(members):
-            one = jax.tree.map(lambda x: x[row], out)
+            one = jax.tree.map(lambda x, row=row: x[row], out)
             results[i] = self._finish(instances[i], one, bucket, len(members), seconds, compile_s, simulations, time_limit)
 
     def _finish(self, inst: Instance, out, bucket, batch: int, seconds: float, compile_s: float, simulations: int,

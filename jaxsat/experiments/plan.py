@@ -7,8 +7,8 @@ which cell, and which rows a table column picks.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 Row = dict
 Pick = Callable[[Row], bool]

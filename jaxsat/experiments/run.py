@@ -23,8 +23,8 @@ import csv
 import math
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from ..baselines.exact import solve_exact
 from ..baselines.greedy import solve_greedy

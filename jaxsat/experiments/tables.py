@@ -9,8 +9,8 @@ a cell with missing instances (a failed cell) shows as "-".
 from __future__ import annotations
 
 import statistics
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from ..results.files import csv_text, write_atomic
 from ..viz.bars import plot_percent_bars

@@ -9,6 +9,6 @@ raises the expected value, so a pass never returns less than it was given.
 """
 
 from .orbit_ascent import AscentResult, orbit_ascent
-from .subproblem import orbit_subproblem, orbit_share
+from .subproblem import orbit_share, orbit_subproblem
 
 __all__ = ["AscentResult", "orbit_ascent", "orbit_subproblem", "orbit_share"]

@@ -25,14 +25,14 @@ from __future__ import annotations
 
 import time
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
-from ..check import expected_value
 from ..baselines.exact import orbit_window_sets
 from ..baselines.greedy import greedy_until
+from ..check import expected_value
 from ..core.search import SearchConfig
 from ..engine import Solver
 from ..instance import Instance
@@ -211,16 +211,16 @@ def _greedy_moves(sub: Instance, seq: list[int], rng: np.random.Generator):
 
 
 def _pair_move(inst: Instance, windows: list[list[int]], tables, rng: np.random.Generator) -> list[list[int]] | None:
-    """The exact joint best response of two random enumerable orbits k, l (the others fixed), or
+    """The exact joint best response of two random enumerable orbits k, m (the others fixed), or
     None with fewer than two. Values every pair of their window sets at once:
     share_k[s] + share_l[s'] - sum over tasks in both of w_i f_i p_ik p_il, with f_i the failure
-    probability outside k and l (a [S_k, S_l] matrix product)."""
+    probability outside k and m (a [S_k, S_m] matrix product)."""
     enumerable = [k for k, t in enumerate(tables) if t is not None]
     if len(enumerable) < 2:
         return None
-    k, l = (int(x) for x in rng.choice(enumerable, size=2, replace=False))
-    fixed = [seq if o not in (k, l) else [] for o, seq in enumerate(windows)]
-    weight = inst.profit * outside_failure(inst, fixed, k)  # orbit l is empty in `fixed`: f outside k and l
+    k, m = (int(x) for x in rng.choice(enumerable, size=2, replace=False))
+    fixed = [seq if o not in (k, m) else [] for o, seq in enumerate(windows)]
+    weight = inst.profit * outside_failure(inst, fixed, k)  # orbit m is empty in `fixed`: f outside k and m
 
     def task_matrix(o):  # [S, n]: p of the window observing task t in set s, else 0
         sets, member = tables[o]
@@ -230,11 +230,11 @@ def _pair_move(inst: Instance, windows: list[list[int]], tables, rng: np.random.
         return sets, member @ onehot
 
     sets_k, pk = task_matrix(k)
-    sets_l, pl = task_matrix(l)
+    sets_l, pl = task_matrix(m)
     total = (pk @ weight)[:, None] + (pl @ weight)[None, :] - (pk * weight) @ pl.T
     r, c = np.unravel_index(int(np.argmax(total)), total.shape)
     out = [list(seq) for seq in windows]
-    out[k], out[l] = list(sets_k[r]), list(sets_l[c])
+    out[k], out[m] = list(sets_k[r]), list(sets_l[c])
     return out
 
 

@@ -9,9 +9,9 @@ the setting; `force` re-solves), and removes the temporary files a killed run le
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 from ..check import check_schedule
 from ..errors import InstanceError

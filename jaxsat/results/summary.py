@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from ..errors import InstanceError
 from .files import csv_text, write_atomic

@@ -16,9 +16,10 @@ $(STAMP): pyproject.toml
 solve: $(STAMP)
 	$(BIN)/jaxsat solve data/sets/9-10/*.json --batch-rollouts 512 --out results/sample
 
-## The test suite (fast tests; CI runs this).
+## The test suite (fast tests; CI runs this): two workers, one per core; a test file stays on one
+## worker, so its module fixtures and compiled searches are shared within it.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 ## ruff over the package, tests and scripts; mypy over the pure search (jaxsat/core). CI runs it.
 lint: $(STAMP)
@@ -27,7 +28,7 @@ lint: $(STAMP)
 
 ## Everything, slow tests included.
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q -m ''
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m ''
 
 ## Scaling plots and CSV for docs/BENCHMARKS.md (installs matplotlib).
 bench-plots: $(STAMP)

@@ -17,6 +17,7 @@ from .errors import FlagError, InputError
 from .results.folder import RunStatus
 from .settings import POLICIES, RULES, Rule, Settings, flag_name
 
+EXIT_REFUSED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 EXACT_MODELS = ("auto", "sets", "circuit")
@@ -189,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as e:
         print(f"jaxsat: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Refused:
+        return EXIT_REFUSED
     except KeyboardInterrupt:
         print(f"\njaxsat: interrupted; {status.note}", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -202,8 +205,12 @@ def require(module: str, command: str, extra: str) -> None:
         raise FlagError(f"jaxsat {command}", module, f"needs {module}: pip install 'jaxsat[{extra}]'") from None
 
 
-def feasible_or_report(instance_path: Path, schedule_path: Path) -> tuple[Any, dict, Any] | None:
-    """(instance, schedule, report) of a schedule the checker accepts; None after printing why not."""
+class Refused(Exception):
+    """A schedule given as input that the checker rejects: its violations were printed; exit 1."""
+
+
+def feasible(instance_path: Path, schedule_path: Path) -> tuple[Any, dict, Any]:
+    """(instance, schedule, report) of a schedule the checker accepts; Refused after printing why not."""
     from .check import load_checked
 
     inst, schedule, report = load_checked(instance_path, schedule_path)
@@ -212,7 +219,7 @@ def feasible_or_report(instance_path: Path, schedule_path: Path) -> tuple[Any, d
     for line in report.violations:
         print(f"violation: {line}")
     print(f"{schedule_path}: INFEASIBLE ({len(report.violations)} violations): refusing to use it")
-    return None
+    raise Refused
 
 
 def cmd_solve(args, status: RunStatus) -> int:
@@ -263,10 +270,7 @@ def cmd_exact(args, status: RunStatus) -> int:
 
     inst = load_instance(args.instance)
     check_output_file(args.out, "--out")
-    loaded = feasible_or_report(args.instance, args.hint) if args.hint is not None else None
-    if args.hint is not None and loaded is None:
-        return 1
-    hint = [[obs["window"] for obs in seq] for seq in loaded[1]["orbits"]] if loaded else None
+    hint = [[o["window"] for o in seq] for seq in feasible(args.instance, args.hint)[1]["orbits"]] if args.hint else None
     try:
         r = solve_exact(inst, time_limit=args.time_limit, seed=args.seed, workers=args.workers,
                         deterministic=args.deterministic, model_kind=args.model, hint=hint)
@@ -315,30 +319,24 @@ def cmd_report(args, status: RunStatus) -> int:
 def cmd_simulate(args, status: RunStatus) -> int:
     if args.plot is not None:
         require("matplotlib", "simulate", "plot")
-    if (loaded := feasible_or_report(args.instance, args.schedule)) is None:
-        return 1
-    inst, schedule, _ = loaded
+    inst, schedule, _ = feasible(args.instance, args.schedule)
     from .clouds import simulate, simulation_document, summary_lines
     from .results.files import write_json
+    from .viz import plot_histogram  # (matplotlib itself is imported only when drawing)
 
     r = simulate(inst, schedule, args.draws, args.seed)
     print("\n".join(summary_lines(inst, args.schedule, r, args.tasks)))
     if args.out is not None:
         write_json(args.out, simulation_document(inst, args.schedule, r))
-        print(f"wrote {args.out}")
     if args.plot is not None:
-        from .viz import plot_histogram
-
         plot_histogram(r, args.plot, f"{inst.name}: realised profit over {r.draws} cloud draws")
-        print(f"wrote {args.plot}")
+    print("".join(f"wrote {path}\n" for path in (args.out, args.plot) if path is not None), end="")
     return 0
 
 
 def cmd_plot(args, status: RunStatus) -> int:
     require("matplotlib", "plot", "plot")
-    if (loaded := feasible_or_report(args.instance, args.schedule)) is None:
-        return 1
-    inst, schedule, report = loaded
+    inst, schedule, report = feasible(args.instance, args.schedule)
     from .viz import plot_gantt
 
     plot_gantt(inst, schedule, report, args.out, orbit_range(args.orbits, inst.num_orbits))

@@ -1,7 +1,7 @@
 """What `jaxsat solve` runs: warm start → batched MCTS → orbit ascent, every stage checked.
 
 1. warm start (`warm_start = "greedy"`): the greedy insertion schedule of each instance (NumPy);
-2. the main search (`solve.Solver`): the batched MCTS of `search.py` over all instances at once,
+2. the main search (`engine.Solver`): the batched MCTS of `core/search.py` over all instances at once,
    for `simulations` simulations or its share of `time_limit`;
 3. the better of the two, by the checker's value, is the start of the improvement pass
    (`improve = "orbits"`, `improve/orbit_ascent.py`), which only ever keeps moves that raise it.

@@ -19,7 +19,7 @@ import numpy as np
 from .instance import Instance
 
 BUCKET_STEP = 8  # round every padded dimension up to a multiple of this
-MAX_ACTIONS = 4096  # the rollout packs the action index into 12 bits (see rollout.py)
+MAX_ACTIONS = 4096  # the rollout packs the action index into 12 bits (see core/rollout.py)
 
 
 @chex.dataclass(frozen=True)

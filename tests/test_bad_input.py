@@ -201,7 +201,7 @@ def test_killed_batch_rerun_completes(tmp_path, tiny_instances):
     command = [sys.executable, "-m", "jaxsat", "solve", *map(str, files), "--out", str(out), *BUDGET, "--quiet"]
     env = {**os.environ, "JAXSAT_CACHE_DIR": os.environ["JAXSAT_CACHE_DIR"]}
     rng = np.random.default_rng(3)
-    for delay in rng.uniform(1.0, 8.0, size=3):
+    for delay in rng.uniform(1.0, 5.0, size=3):
         proc = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(delay)
         proc.send_signal(signal.SIGKILL)

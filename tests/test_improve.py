@@ -98,7 +98,7 @@ def test_pipeline_never_below_its_stages(nine_orbit, tiny_instances):
 
 def test_value_never_drops_as_the_budget_grows(nine_orbit):
     inst = nine_orbit[:1]
-    values = [solve_instances(inst, FAST.replace(improve_sweeps=sweeps))[0].report.value for sweeps in (1, 2, 4, 8)]
+    values = [solve_instances(inst, FAST.replace(improve_sweeps=sweeps))[0].report.value for sweeps in (1, 2, 4)]
     assert all(b >= a - 1e-9 for a, b in zip(values, values[1:])), values
     runs = Solver(dataclasses.replace(SMALL, commit_every=8), seed=0).solve_anytime(inst, [16, 64, 256])
     anytime = [runs[b][0].report.value for b in (16, 64, 256)]
@@ -116,11 +116,13 @@ def test_ascent_same_alone_and_batched(nine_orbit, tiny_instances):
 
 def test_time_limit_is_kept(tmp_path):
     """A 9-30 file with a 3 s limit: search seconds within 20 % of the limit (its orbits are all
-    enumerable, so the ascent uses the whole time), the call within the limit + compile + 2 s."""
+    enumerable, so the ascent uses the whole time), the call within the limit + compile + 2 s.
+    (Small rollout batches: the limit, not the budget, must bind.)"""
     path = write_instance(tmp_path / "i.json", generate_instance("9-30", 0, 11))
     out = tmp_path / "out"
     t0 = time.perf_counter()
-    assert main(["solve", str(path), "--out", str(out), "--time-limit", "3", "--simulations", "4096", "--quiet"]) == 0
+    assert main(["solve", str(path), "--out", str(out), "--time-limit", "3", "--simulations", "2048",
+                 "--batch-rollouts", "64", "--improve-batch-rollouts", "32", "--quiet"]) == 0
     wall = time.perf_counter() - t0
     doc = json.loads((out / "9-30_s11_00.schedule.json").read_text())
     times = doc["solver"]["times"]

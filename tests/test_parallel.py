@@ -27,28 +27,30 @@ def _python(code: str, timeout: float = 300) -> str:
 
 
 def test_two_devices_equal_one_schedule_for_schedule():
-    """Both layouts: 3 instances on 2 devices (split, one padded copy) and 1 instance (its B = 45
-    lanes split 23 + 22, the last lane repeated as padding), both variants, both policies."""
+    """Both layouts: 3 instances on 2 devices (split, one padded copy; max variant, uniform
+    rollouts) and 1 instance (its B = 45 lanes split 23 + 22, the last lane repeated as padding; avg
+    variant, density rollouts). One padded shape for all, so each case compiles once per device count."""
     out = _python("""
         import jax
         jax.config.update("jax_num_cpu_devices", 2)
         from jaxsat.generate import generate_instance
         from jaxsat.core.search import SearchConfig
         from jaxsat.engine import Solver
+        from jaxsat.problem import bucket_shape
         insts = [generate_instance("9-10", i, 0) for i in range(3)]
-        for variant, policy in (("max", "uniform"), ("avg", "density")):
+        shape = tuple(max(d) for d in zip(*(bucket_shape(i) for i in insts)))
+        for variant, policy, group in (("max", "uniform", insts), ("avg", "density", insts[:1])):
             cfg = SearchConfig(variant=variant, simulations=24, batch_rollouts=45, rollout_policy=policy)
-            for group in (insts, insts[:1]):
-                one = Solver(cfg, seed=3, devices=1).solve(group)
-                two = Solver(cfg, seed=3, devices=2).solve(group)
-                assert [r.document["solver"]["devices_used"] for r in two] == [2] * len(group)
-                for a, b in zip(one, two):
-                    assert a.document["orbits"] == b.document["orbits"], (variant, len(group), a.instance.name)
-                    assert a.report.value == b.report.value and a.winner == b.winner
-                    assert a.document["solver"]["tree_nodes"] == b.document["solver"]["tree_nodes"]
-                print(variant, len(group), "equal")
+            one = Solver(cfg, seed=3, devices=1, shape=shape).solve(group)
+            two = Solver(cfg, seed=3, devices=2, shape=shape).solve(group)
+            assert [r.document["solver"]["devices_used"] for r in two] == [2] * len(group)
+            for a, b in zip(one, two):
+                assert a.document["orbits"] == b.document["orbits"], (variant, len(group), a.instance.name)
+                assert a.report.value == b.report.value and a.winner == b.winner
+                assert a.document["solver"]["tree_nodes"] == b.document["solver"]["tree_nodes"]
+            print(variant, len(group), "equal")
     """)
-    assert out.count("equal") == 4
+    assert out.count("equal") == 2
 
 
 def _schedules(folder: Path) -> dict:

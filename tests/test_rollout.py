@@ -83,8 +83,9 @@ def test_density_rollouts_fill_orbits_better_than_uniform():
     assert means["density"] > 1.3 * means["uniform"], means
 
 
+@pytest.mark.slow  # test_fast_kernel_equals_reference checks the same equality lane by lane, in a fraction of the time
 def test_search_same_schedule_with_either_kernel(tiny_instances):
-    instances = tiny_instances[:6] + [load_instance(FIXTURES / "hand-2x3.instance.json"), generate_instance("9-10", 1, 0)]
+    instances = tiny_instances[:6] + [load_instance(FIXTURES / "hand-2x3.instance.json")]  # one bucket
     config = dataclasses.replace(SMALL, simulations=64)
     fast = Solver(config, seed=1).solve(instances)
     reference = Solver(config, seed=1, kernel="reference").solve(instances)

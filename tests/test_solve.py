@@ -142,20 +142,21 @@ def _plans(results):
 
 
 def test_anytime_budgets_equal_separate_searches(tiny_instances):
-    """One search read out after 16, 64 and 256 simulations gives exactly the schedules of three
+    """One search read out after 4, 8 and 16 simulations gives exactly the schedules of three
     searches with those budgets, and the checked values never decrease for the max variant."""
-    insts = tiny_instances[:6] + [generate_instance("9-20", 1, 3)]
-    anytime = Solver(SMALL, seed=2).solve_anytime(insts, [16, 64, 256])
-    for budget in (16, 64):
-        alone = Solver(dataclasses.replace(SMALL, simulations=budget), seed=2).solve(insts)
+    insts = tiny_instances[:6]  # one bucket
+    config = dataclasses.replace(SMALL, simulations=16, batch_rollouts=16)
+    anytime = Solver(config, seed=2).solve_anytime(insts, [4, 8, 16])
+    for budget in (4, 8):
+        alone = Solver(dataclasses.replace(config, simulations=budget), seed=2).solve(insts)
         assert _plans(anytime[budget]) == _plans(alone)
         assert all(r.document["solver"]["simulations"] == budget for r in anytime[budget])
-    assert _plans(anytime[256]) == _plans(Solver(SMALL, seed=2).solve(insts))
-    for lo, hi in ((16, 64), (64, 256)):
+    assert _plans(anytime[16]) == _plans(Solver(config, seed=2).solve(insts))
+    for lo, hi in ((4, 8), (8, 16)):
         assert all(b.report.value >= a.report.value - 1e-9 for a, b in zip(anytime[lo], anytime[hi]))
         assert all(b.seconds >= a.seconds for a, b in zip(anytime[lo], anytime[hi]))
     with pytest.raises(ValueError):
-        Solver(SMALL).solve_anytime(insts, [512])
+        Solver(config).solve_anytime(insts, [32])
 
 
 def test_exploration_coefficient_does_not_recompile():

@@ -11,7 +11,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-from ..errors import ConfigError, InstanceError
+from ..errors import ConfigError
 from ..generate import SETS, generate_instance
 from ..instance import Instance, load_instance
 from ..settings import check_value, read_toml
@@ -194,17 +194,17 @@ def load_sets(cfg: dict) -> dict[str, list[Instance]]:
     for key in (("exploration", "sets"), ("budgets", "sets"), ("comparison", "sets")):
         names += [n for n in cfg[key[0]][key[1]] if n not in names]
     if not Path(ex["data"]).is_dir():  # a typo here must not silently turn into generated instances
-        raise InstanceError(cfg["config_file"], "experiment.data", f"folder {ex['data']} does not exist")
+        raise ConfigError(cfg["config_file"], "experiment.data", f"folder {ex['data']} does not exist")
     sets = {}
     for name in names:
         folder = Path(ex["data"]) / name
         if folder.is_dir():
             files = sorted(folder.glob("*.json"))[: ex["instances"]]
             if not files:
-                raise InstanceError(str(folder), "experiment.data", f"set {name!r}: no .json instance files")
+                raise ConfigError(str(folder), "experiment.data", f"set {name!r}: no .json instance files")
             sets[name] = [load_instance(f) for f in files]
         elif name in SETS:
             sets[name] = [generate_instance(name, i, ex["generated_seed"]) for i in range(ex["generated_instances"])]
         else:
-            raise InstanceError(cfg["config_file"], "sets", f"{name!r} is neither a folder in {ex['data']} nor a known set shape")
+            raise ConfigError(cfg["config_file"], "sets", f"{name!r} is neither a folder in {ex['data']} nor a known set shape")
     return sets

@@ -5,7 +5,7 @@ Two layouts, chosen per bucket from K (its instances) and D:
   copies are never read) and split over a one-axis `Mesh`; `shard_map` runs the ordinary vmapped
   search on each device's share, with no communication at all;
 - "lanes" (K < D, e.g. one instance): every device holds the whole (small) batch and its trees,
-  and each expansion's B rollout lanes are split over the devices (`search._rollout_values`);
+  and each expansion's B rollout lanes are split over the devices (`split_lanes`, around the search's `evaluate`);
   an `all_gather` puts the B values back in lane order on every device, so every tree update is
   the one a single device makes.
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..check import check_schedule
-from ..errors import InstanceError
+from ..errors import InstanceError, OutputError
 from ..instance import Instance, load_instance
 from ..problem import BUCKET_STEP, MAX_ACTIONS, bucket_shape
 from ..settings import LAYOUT_ONLY, Settings
@@ -66,7 +66,7 @@ def reusable(instances: Sequence[Instance], out: Path, settings: Settings, force
         changed = sorted(k for k in wanted if k not in ("normalize", *LAYOUT_ONLY) and before.get(k) != wanted[k])
         if changed:
             k = changed[0]
-            raise InstanceError(str(path), f"solver.config.{k}",
+            raise OutputError(str(path), f"solver.config.{k}",
                                 f"made with {k} = {before.get(k)!r}, this run has {wanted[k]!r}; use --force to re-solve")
         if check_schedule(inst, doc).feasible:
             reused += 1

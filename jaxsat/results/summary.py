@@ -9,7 +9,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..errors import InstanceError
+from ..errors import InputError
 from .files import csv_text, write_atomic
 
 SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "simulations", "seconds", "feasible", "winner")
@@ -38,15 +38,15 @@ def summarize_folders(folders: Sequence[Path]) -> list[dict]:
             with open(path, newline="") as f:
                 records = list(csv.DictReader(f))
         except OSError as e:
-            raise InstanceError(str(path), "$", f"cannot read: {e.strerror or e}") from None
+            raise InputError(str(path), "$", f"cannot read: {e.strerror or e}") from None
         if not records or set(_REQUIRED_COLUMNS) - set(records[0]):
-            raise InstanceError(str(path), "$", f"not a jaxsat summary (columns {', '.join(_REQUIRED_COLUMNS)})")
+            raise InputError(str(path), "$", f"not a jaxsat summary (columns {', '.join(_REQUIRED_COLUMNS)})")
         try:
             values = [float(r["value"]) for r in records]
             seconds = [float(r["seconds"]) for r in records]
         except (TypeError, ValueError):
             bad = next(n for n, r in enumerate(records, 2) if not _is_number(r["value"]) or not _is_number(r["seconds"]))
-            raise InstanceError(str(path), f"line {bad}", "value and seconds must be numbers") from None
+            raise InputError(str(path), f"line {bad}", "value and seconds must be numbers") from None
         rows.append(
             {
                 "folder": str(folder),
@@ -88,7 +88,7 @@ def folder_summary_rows(out: Path) -> list[dict]:
                 }
             )
         except (OSError, ValueError, KeyError, TypeError) as e:
-            raise InstanceError(str(path), "$", f"not a jaxsat schedule file ({type(e).__name__}: {e})") from None
+            raise InputError(str(path), "$", f"not a jaxsat schedule file ({type(e).__name__}: {e})") from None
     return rows
 
 

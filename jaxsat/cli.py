@@ -1,4 +1,4 @@
-"""The `jaxsat` command: solve, check, simulate, plot, generate, import-eosp, bench, exact, greedy, experiment, report.
+"""The `jaxsat` command: solve, check, bound, simulate, plot, generate, import-eosp, bench, exact, greedy, experiment, report.
 
 Parsing, then one short function per command that calls the library. Exit codes: 0 success; 1 a
 schedule failed `check` (or was refused as infeasible), or an experiment cell failed; 2 bad input
@@ -29,6 +29,7 @@ FLAG_RULES: dict[str, dict[str, Rule]] = {
     "simulate": {"seed": SEED},
     "generate": {"seed": SEED},
     "bench": {"c": RULES["c"]},
+    "bound": {"iterations": Rule(int, minimum=1)},
     "import-eosp": {"period": Rule(float, positive=True, nullable=True), "altitude": Rule(float, positive=True, nullable=True),
                     "slew_rate": Rule(float, positive=True, nullable=True),
                     **{k: Rule(float, minimum=0, nullable=True) for k in (
@@ -109,6 +110,12 @@ def build_parser() -> argparse.ArgumentParser:
     exact.add_argument("--hint", type=Path, metavar="SCHEDULE",
                        help="a checked schedule (e.g. greedy's) that CP-SAT tries first: it starts from that value")
     exact.add_argument("--out", type=Path, required=True, help="schedule file to write")
+
+    bound = sub.add_parser("bound", help="an upper bound on each instance's expected profit (Lagrangian decomposition, JAX)")
+    bound.add_argument("files", nargs="+", type=Path, help="jaxsat.instance.v1 files")
+    bound.add_argument("--iterations", type=int, default=300, help="subgradient steps (default 300)")
+    bound.add_argument("--schedules", type=Path, metavar="DIR",
+                       help="a solve output folder: its schedules start the prices, and their gap is printed (default: greedy's)")
 
     greedy = sub.add_parser("greedy", help="greedy insertion baseline (see jaxsat/baselines/greedy.py)")
     greedy.add_argument("files", nargs="+", type=Path)
@@ -299,6 +306,17 @@ def cmd_experiment(args, status: RunStatus) -> int:
     return 1 if failed else 0
 
 
+def cmd_bound(args, status: RunStatus) -> int:
+    from .bound import bound_rows
+    from .bound.rows import COLUMNS
+    from .instance import load_instance
+    from .results import table
+
+    instances = [load_instance(f) for f in args.files]
+    print(table(bound_rows(instances, args.schedules, args.iterations), COLUMNS))
+    return 0
+
+
 def cmd_greedy(args, status: RunStatus) -> int:
     from .baselines.greedy import solve_greedy
     from .results import load_all, write_results
@@ -392,7 +410,7 @@ def cmd_generate(args, status: RunStatus) -> int:
 
 
 COMMANDS = {"solve": cmd_solve, "check": cmd_check, "generate": cmd_generate, "bench": cmd_bench, "report": cmd_report,
-            "exact": cmd_exact, "greedy": cmd_greedy, "experiment": cmd_experiment, "import-eosp": cmd_import_eosp,
+            "exact": cmd_exact, "bound": cmd_bound, "greedy": cmd_greedy, "experiment": cmd_experiment, "import-eosp": cmd_import_eosp,
             "simulate": cmd_simulate, "plot": cmd_plot}
 
 __all__ = ["COMMANDS", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "build_parser", "main"]

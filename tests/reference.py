@@ -49,8 +49,9 @@ def brute_force_optimum(inst: Instance) -> float:
     return best
 
 
-def random_tiny_instance(rng: np.random.Generator, name: str, max_orbits: int = 3, max_tasks: int = 5) -> Instance:
-    """Up to 3 orbits x 5 tasks, mixed fixed and agile windows, tight budgets, arbitrary setups."""
+def random_tiny_instance(rng: np.random.Generator, name: str, max_orbits: int = 3, max_tasks: int = 5, agile: bool = True) -> Instance:
+    """Up to 3 orbits x 5 tasks, mixed fixed and agile windows (only fixed ones with `agile` False:
+    the same draws, the slack dropped), tight budgets, arbitrary setups."""
     n = int(rng.integers(2, max_tasks + 1))
     m = int(rng.integers(1, max_orbits + 1))
     orbits = []
@@ -61,6 +62,8 @@ def random_tiny_instance(rng: np.random.Generator, name: str, max_orbits: int = 
         start = np.round(rng.uniform(0, 60, w), 1)
         duration = np.round(rng.uniform(3, 12, w), 1)
         slack = np.where(rng.random(w) < 0.5, 0.0, np.round(rng.uniform(0, 15, w), 1))
+        if not agile:
+            slack = np.zeros(w)
         end = start + duration + slack
         setup = np.round(rng.uniform(0, 8, (w, w)), 1)
         slew = np.round(rng.uniform(0, 4, (w, w)), 1)

@@ -1,0 +1,340 @@
+"""An upper bound on the expected profit of every schedule: Lagrangian decomposition by orbit.
+
+Each window v gets a copy s_v owned by its task, and the copies are tied to the orbit's choice x_v
+by a price lambda_v; each orbit's memory and energy budgets get prices mu_k, nu_k >= 0. For any
+prices
+
+    L = sum_i max_{S subset of task i's windows} [w_i (1 - prod_{v in S} (1 - p_v)) - sum_{v in S} lambda_v]
+      + sum_k [mu_k M_k + nu_k E_k + max over orbit-k paths within its memory labels of
+               sum_{v on the path} (lambda_v - mu_k m_v - nu_k e_v)]            (one DP per orbit)
+
+is >= the value of every feasible schedule (weak duality: s = x satisfies every tie, and a feasible
+schedule meets every relaxed budget). A price lambda_v is a window's marginal value given the
+other orbits: the prices are worth keeping (e.g. as rollout bias). The task term is exact (every subset enumerated) for tasks
+with at most EXACT_WINDOWS windows; for more, it is replaced by its continuous relaxation
+max over x in [0,1]^R of w_i (1 - exp(-sum a_v x_v)) - sum lambda_v x_v with a_v = -ln(1 - p_v),
+which is larger (the objective is concave in y = sum a x), solved in closed form by taking windows
+in increasing lambda_v / a_v. The orbit problem is a longest path over the orbit's windows in start order, with
+an edge u -> v where v can follow u (end of u + setup u->v <= start of v, in the checker's
+arithmetic) and memory in the labels: each window's memory need is rounded down to a whole number
+of MEMORY_UNITS-ths of the orbit's capacity (so every feasible schedule stays within the rounded
+capacity) and the DP keeps the best path per memory used; memory is priced too (mu_k), which
+recovers what the rounding gives away. Where an orbit has agile windows (latest
+start > start) the visiting order is not the start order: that orbit's term drops the sequencing
+(any subset within the memory labels; still a relaxation, looser). Energy is priced (nu_k), with
+slew energy dropped (slew >= 0, so every feasible schedule meets the weaker budget). p = 1 is
+capped at 1 - EPS and the bound raised by sum_i w_i EPS to stay valid.
+
+The prices start at the windows' marginal values in a given schedule (w_i p_v times the chance
+that the task's other observations fail) and are lowered by projected subgradient steps (Polyak's
+step toward a known schedule's value, halved when the bound stalls); every iterate is a valid
+bound, and the lowest is kept. The dual step is JAX in float64: every orbit and task of every
+instance in one vmapped call, compiled once per shape.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import partial
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..instance import Instance
+from ..numerics import TIME_TOL
+
+EPS = 1e-12  # p is capped at 1 - EPS
+PAD = 8
+EXACT_WINDOWS = 10  # a task with at most this many windows gets its exact term (2^R subsets)
+MEMORY_UNITS = 48  # memory labels per orbit: needs rounded down to 1/48 of the capacity
+
+
+@chex.dataclass(frozen=True)
+class DualProblem:
+    """One instance for the dual. M, W, N: padded orbits, windows per orbit (start order), tasks;
+    R: padded windows per task; windows are numbered flat, k * W + j."""
+
+    profit: chex.Array  # [N] float64, 0 for padding
+    task_windows: chex.Array  # [N, R] int32, flat window of each of the task's slots (0 for padding)
+    task_slots: chex.Array  # [N, R] bool, real slots
+    exact: chex.Array  # [N] bool, the task's term is enumerated (at most EXACT_WINDOWS windows)
+    subsets: chex.Array  # [2^E, E] float64 0/1, every subset of E = min(R, EXACT_WINDOWS) slots
+    a: chex.Array  # [M * W] float64, -ln(1 - p) per flat window
+    log_miss: chex.Array  # [M * W] float64, ln(1 - p) (p capped at 1 - EPS)
+    units: chex.Array  # [M, W] int32, memory need in labels (rounded down)
+    memory: chex.Array  # [M, W] float64, memory need (priced by mu, beside the labels)
+    memory_capacity: chex.Array  # [M] float64
+    energy: chex.Array  # [M, W] float64, observation energy (slew dropped)
+    valid: chex.Array  # [M, W] bool
+    follows: chex.Array  # [M, W, W] bool, follows[k, u, v]: v may be observed right after u (u before v in start order)
+    sequenced: chex.Array  # [M] bool, the orbit's term keeps the order (no agile window)
+    energy_capacity: chex.Array  # [M] float64
+    slack: chex.Array  # [] float64, sum_i w_i EPS
+
+
+def _round_up(x: int) -> int:
+    return max(PAD, -(-x // PAD) * PAD)
+
+
+def dual_shape(inst: Instance) -> tuple[int, int, int, int]:
+    """(M, W, N, R) padded: orbits, windows per orbit, tasks, windows per task."""
+    per_task = np.zeros(inst.num_tasks, int)
+    for o in inst.orbits:
+        np.add.at(per_task, o.task, 1)
+    r = int(per_task.max()) if inst.num_tasks else 1
+    return _round_up(inst.num_orbits), _round_up(inst.max_windows), _round_up(inst.num_tasks), max(1, r)
+
+
+def window_order(inst: Instance) -> list[np.ndarray]:
+    """Per orbit, its window indices in start order (the DP's order)."""
+    return [np.lexsort((np.arange(o.num_windows), o.start)) for o in inst.orbits]
+
+
+def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None) -> DualProblem:
+    """The instance's arrays for the dual (NumPy, float64), windows sorted by start in each orbit."""
+    m_pad, w_pad, n_pad, r_pad = shape or dual_shape(inst)
+    p = np.zeros((m_pad, w_pad))
+    units, energy = np.zeros((m_pad, w_pad), np.int32), np.zeros((m_pad, w_pad))
+    memory = np.zeros((m_pad, w_pad))
+    valid = np.zeros((m_pad, w_pad), bool)
+    follows = np.zeros((m_pad, w_pad, w_pad), bool)
+    sequenced = np.ones(m_pad, bool)
+    capacity = np.zeros((2, m_pad))
+    slots: list[list[int]] = [[] for _ in range(n_pad)]
+    for k, (o, order) in enumerate(zip(inst.orbits, window_order(inst))):
+        w = o.num_windows
+        p[k, :w] = np.minimum(o.p[order], 1.0 - EPS)
+        need = o.memory_rate * o.duration[order]
+        memory[k, :w] = need
+        if o.memory_capacity > 0:
+            # floor, less a margin for the checker's budget tolerance: never more than the true share
+            units[k, :w] = np.maximum(0, np.floor(need / o.memory_capacity * MEMORY_UNITS - 1e-6))
+        else:
+            units[k, :w] = np.where(need > 0, MEMORY_UNITS + 1, 0)  # no memory: only zero-need windows fit
+        energy[k, :w] = o.energy_rate * o.duration[order]
+        valid[k, :w] = True
+        capacity[:, k] = (o.memory_capacity, o.energy_capacity)
+        for pos, j in enumerate(order):
+            slots[int(o.task[j])].append(k * w_pad + pos)
+        sequenced[k] = not bool(np.any(o.latest_start > o.start + TIME_TOL))
+        later = np.triu(np.ones((w, w), bool), 1)
+        if not sequenced[k]:  # agile: any subset, in index order
+            follows[k, :w, :w] = later
+            continue
+        start = o.start[order] - o.origin
+        end = start + o.duration[order]
+        setup = o.setup_time[np.ix_(order, order)]
+        fits = end[:, None] + setup <= start[None, :] + TIME_TOL  # [u, v]: v right after u
+        # Start order: a feasible sequence of fixed windows never goes back in it (durations and
+        # setups >= 0); among windows with equal starts (zero durations and setups) the index order
+        # is used, with the pair's other order allowed too.
+        tie = np.isclose(start[:, None], start[None, :], rtol=0.0, atol=TIME_TOL)
+        follows[k, :w, :w] = later & (fits | (tie & fits.T))
+    task_windows = np.zeros((n_pad, r_pad), np.int32)
+    task_slots = np.zeros((n_pad, r_pad), bool)
+    for i, flat in enumerate(slots):
+        task_windows[i, : len(flat)] = flat
+        task_slots[i, : len(flat)] = True
+    exact = task_slots.sum(axis=1) <= EXACT_WINDOWS
+    e = min(r_pad, EXACT_WINDOWS)
+    subsets = np.array(list(itertools.product((0.0, 1.0), repeat=e)))
+    profit = np.zeros(n_pad)
+    profit[: inst.num_tasks] = inst.profit
+    flat_p = p.reshape(-1)
+    return DualProblem(profit=profit, task_windows=task_windows, task_slots=task_slots, exact=exact, subsets=subsets,
+                       a=-np.log1p(-flat_p), log_miss=np.log1p(-flat_p), units=units, memory=memory, energy=energy,
+                       valid=valid, follows=follows, sequenced=sequenced, memory_capacity=capacity[0], energy_capacity=capacity[1],
+                       slack=np.float64(float(inst.profit.sum()) * EPS))
+
+
+def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array) -> tuple[chex.Array, chex.Array]:
+    """(value, [W] bool chosen) of the best path over windows in start order using at most
+    MEMORY_UNITS memory labels; a path may be empty. prize: [W] (-inf for padding), units: [W],
+    follows: [W, W] (u -> v). best[v, c]: the best path ending at v using at most c labels."""
+    w, cap = prize.shape[0], MEMORY_UNITS + 1
+    levels = jnp.arange(cap, dtype=jnp.int32)
+
+    def step(carry, v):
+        best, pred = carry
+        before = levels - units[v]  # labels left for the path before v
+        fits = before >= 0
+        shifted = jnp.where(fits[None, :], best[:, jnp.maximum(before, 0)], -jnp.inf)  # [W, C]
+        into = jnp.where(follows[:, v][:, None], shifted, -jnp.inf)
+        u = jnp.argmax(into, axis=0).astype(jnp.int32)  # [C]
+        came = jnp.take_along_axis(into, u[None, :], axis=0)[0]
+        value = jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)
+        best = best.at[v].set(value)
+        pred = pred.at[v].set(jnp.where(came > 0.0, u, jnp.int32(-1)))
+        return (best, pred), None
+
+    start = (jnp.full((w, cap), -jnp.inf, prize.dtype), jnp.full((w, cap), -1, jnp.int32))
+    (best, pred), _ = jax.lax.scan(step, start, jnp.arange(w, dtype=jnp.int32))
+    end = jnp.argmax(best[:, -1]).astype(jnp.int32)  # at most every label: the last column
+    value = jnp.maximum(best[end, -1], 0.0)
+
+    def back(carry):
+        node, level, chosen = carry
+        return pred[node, level], level - units[node], chosen.at[node].set(True)
+
+    first = (jnp.where(best[end, -1] > 0.0, end, jnp.int32(-1)), jnp.int32(cap - 1), jnp.zeros(w, bool))
+    _, _, chosen = jax.lax.while_loop(lambda c: c[0] >= 0, back, first)
+    return value, chosen
+
+
+def _exact_task(w, lam, log_miss, slots, subsets):
+    """(value, [E] 0/1 choice) of max over subsets S of w (1 - prod_S (1 - p)) - sum_S lambda."""
+    e = subsets.shape[1]
+    lam, log_miss, slots = lam[:e], log_miss[:e], slots[:e]
+    value = w * (1.0 - jnp.exp(subsets @ log_miss)) - subsets @ lam
+    value = jnp.where(jnp.all((subsets == 0) | slots, axis=1), value, -jnp.inf)  # no padded slot
+    best = jnp.argmax(value)
+    return value[best], subsets[best]
+
+
+def _relaxed_task(w, lam, a, slots):
+    """(value, [R] fraction) of max over x in [0,1]^R of w (1 - exp(-a.x)) - lambda.x (an upper
+    bound on the exact term): windows in increasing lambda / a, each taken while its marginal
+    w e^-y a exceeds its price, the last one in part."""
+    ratio = jnp.where(slots & (a > 0), lam / jnp.where(a > 0, a, 1.0), jnp.where(slots & (lam < 0), -jnp.inf, jnp.inf))
+    order = jnp.argsort(ratio)
+    r, av, lv = ratio[order], a[order], lam[order]
+    before = jnp.concatenate([jnp.zeros(1, a.dtype), jnp.cumsum(av)[:-1]])
+    # y where this window's marginal value drops to its price: w e^-y = r
+    stop = jnp.where(r > 0, jnp.log(jnp.maximum(w, 1e-300) / jnp.where(r > 0, r, 1.0)), jnp.inf)
+    take = jnp.where(jnp.isfinite(r) | (r == -jnp.inf), jnp.clip((stop - before) / jnp.where(av > 0, av, 1.0), 0.0, 1.0), 0.0)
+    take = jnp.where(av > 0, take, jnp.where(r == -jnp.inf, 1.0, 0.0))
+    y = jnp.sum(take * av)
+    value = w * (1.0 - jnp.exp(-y)) - jnp.sum(take * lv)
+    return value, jnp.zeros_like(take).at[order].set(take)
+
+
+def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array):
+    """(L, subgradient wrt lambda [M * W], wrt mu [M], wrt nu [M]) at these prices (one instance)."""
+    m, w = problem.valid.shape
+    lam_t = lam[problem.task_windows]  # [N, R]
+    ex_value, ex_pick = jax.vmap(_exact_task, in_axes=(0, 0, 0, 0, None))(
+        problem.profit, lam_t, problem.log_miss[problem.task_windows], problem.task_slots, problem.subsets)
+    rx_value, rx_pick = jax.vmap(_relaxed_task)(problem.profit, lam_t, problem.a[problem.task_windows], problem.task_slots)
+    e = problem.subsets.shape[1]
+    ex_pick = jnp.pad(ex_pick, ((0, 0), (0, lam_t.shape[1] - e)))
+    exact = problem.exact
+    tasks = jnp.sum(jnp.where(exact, ex_value, rx_value))
+    pick = jnp.where(exact[:, None], ex_pick, rx_pick) * problem.task_slots
+    owned = jnp.zeros_like(lam).at[problem.task_windows].add(pick)
+
+    prize = lam.reshape(m, w) - mu[:, None] * problem.memory - nu[:, None] * problem.energy
+    prize = jnp.where(problem.valid, prize, -jnp.inf)
+    value, chosen = jax.vmap(longest_path)(prize, problem.units, problem.follows)
+    orbits = jnp.sum(value + mu * problem.memory_capacity + nu * problem.energy_capacity)
+
+    x = chosen.astype(prize.dtype)
+    g_lam = x.reshape(-1) - owned
+    g_mu = problem.memory_capacity - jnp.sum(x * problem.memory, axis=1)
+    g_nu = problem.energy_capacity - jnp.sum(x * problem.energy, axis=1)
+    return tasks + orbits + problem.slack, g_lam, g_mu, g_nu
+
+
+@partial(jax.jit, static_argnames=("steps",))
+def _descend(problems: DualProblem, lam, mu, nu, target, theta, best, steps: int):
+    """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta and the lowest bound."""
+
+    def one(problem, lam, mu, nu, target, theta, best):
+        def body(_, carry):
+            lam, mu, nu, theta, best, stall = carry
+            value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu)
+            improved = value < best - 1e-9 * jnp.maximum(1.0, jnp.abs(best))
+            best = jnp.minimum(best, value)
+            stall = jnp.where(improved, 0, stall + 1)
+            theta = jnp.where(stall >= 5, theta / 2, theta)
+            stall = jnp.where(stall >= 5, 0, stall)
+            # Budget prices are scaled per unit of capacity, so every coordinate is of order 1.
+            m_scale = jnp.maximum(problem.memory_capacity, 1e-9)
+            e_scale = jnp.maximum(problem.energy_capacity, 1e-9)
+            g_mu_s, g_nu_s = g_mu / m_scale, g_nu / e_scale
+            norm = jnp.sum(g_lam**2) + jnp.sum(g_mu_s**2) + jnp.sum(g_nu_s**2)
+            t = theta * jnp.maximum(value - target, 1e-9 * jnp.maximum(1.0, value)) / jnp.maximum(norm, 1e-18)
+            lam = lam - t * g_lam
+            mu = jnp.maximum(0.0, mu - t * g_mu_s / m_scale)
+            nu = jnp.maximum(0.0, nu - t * g_nu_s / e_scale)
+            return lam, mu, nu, theta, best, stall
+
+        lam, mu, nu, theta, best, _ = jax.lax.fori_loop(0, steps, body, (lam, mu, nu, theta, best, jnp.int32(0)))
+        return lam, mu, nu, theta, best
+
+    return jax.vmap(one)(problems, lam, mu, nu, target, theta, best)
+
+
+@dataclass
+class BoundResult:
+    bound: float  # the lowest dual value seen: >= every feasible schedule's expected value
+    iterations: int
+    seconds: float
+    prices: list[np.ndarray]  # per orbit, [W_k] lambda per window (instance's window order), the last iterate
+
+
+def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | None = None, iterations: int = 300,
+                      chunk: int = 50, time_limit: float | None = None, starts: Sequence[list[list[int]]] | None = None
+                      ) -> list[BoundResult]:
+    """Upper bounds for `instances` (all in one padded batch). `targets`: a known schedule's value
+    per instance (Polyak's step aims at it; default 0). `starts`: schedules whose marginal values
+    w_i e^{-y_i} start the prices (default: w_i / 2). Stops after `iterations` steps or `time_limit`
+    seconds (checked between chunks; the first chunk always runs)."""
+    with jax.enable_x64(True):
+        t0 = time.perf_counter()
+        shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
+        problems = [dual_problem(i, shape) for i in instances]
+        batch = jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems)
+        m_pad = shape[0]
+        lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
+        lam = jnp.asarray(lam)
+        mu = jnp.zeros((len(instances), m_pad))
+        nu = jnp.zeros((len(instances), m_pad))
+        target = jnp.asarray(np.asarray(targets if targets is not None else [0.0] * len(instances), float))
+        theta = jnp.full(len(instances), 1.0)
+        best = jnp.full(len(instances), jnp.inf)
+        done = 0
+        while done < iterations:
+            steps = min(chunk, iterations - done)
+            lam, mu, nu, theta, best = jax.block_until_ready(_descend(batch, lam, mu, nu, target, theta, best, steps=steps))
+            done += steps
+            if time_limit is not None and time.perf_counter() - t0 >= time_limit:
+                break
+        seconds = (time.perf_counter() - t0) / len(instances)
+        best_np, lam_np = np.asarray(best), np.asarray(lam)
+    return [BoundResult(float(best_np[r]), done, seconds, window_prices(inst, shape, lam_np[r])) for r, inst in enumerate(instances)]
+
+
+def initial_prices(inst: Instance, shape, start: list[list[int]] | None) -> np.ndarray:
+    """[M * W] lambda_v = w_i p_v times the chance the task's observations outside v's orbit fail in
+    `start` (its marginal value there; no schedule: w_i p_v / 2)."""
+    m_pad, w_pad = shape[0], shape[1]
+    lam = np.zeros(m_pad * w_pad)
+    fail = np.ones(inst.num_tasks)
+    per_orbit = [np.ones(inst.num_tasks) for _ in inst.orbits]
+    if start is not None:
+        for k, (o, seq) in enumerate(zip(inst.orbits, start)):
+            for j in seq:
+                miss = 1.0 - min(o.p[j], 1.0 - EPS)
+                fail[o.task[j]] *= miss
+                per_orbit[k][o.task[j]] *= miss
+    for k, (o, order) in enumerate(zip(inst.orbits, window_order(inst))):
+        task = o.task[order]
+        outside = fail[task] / per_orbit[k][task] if start is not None else 0.5
+        lam[k * w_pad : k * w_pad + o.num_windows] = inst.profit[task] * o.p[order] * outside
+    return lam
+
+
+def window_prices(inst: Instance, shape, lam: np.ndarray) -> list[np.ndarray]:
+    """lambda per window of each orbit, in the instance's own window order."""
+    w_pad = shape[1]
+    out = []
+    for k, (o, order) in enumerate(zip(inst.orbits, window_order(inst))):
+        prices = np.zeros(o.num_windows)
+        prices[order] = lam[k * w_pad : k * w_pad + o.num_windows]
+        out.append(prices)
+    return out

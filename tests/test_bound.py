@@ -1,0 +1,107 @@
+"""The Lagrangian bound (jaxsat/bound/): never below the optimum (brute force on 240 random tiny
+instances, fixed and agile windows, budgets that bind; CP-SAT's proven optimum on 9-10 files), the
+orbit DP equal to a plain enumeration, the bound never rising with more iterations, the command."""
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jaxsat.baselines.greedy import solve_greedy
+from jaxsat.bound import dual_problem, lagrangian_bounds, longest_path
+from jaxsat.bound.lagrange import MEMORY_UNITS
+from jaxsat.cli import main
+from jaxsat.instance import load_instance
+
+from reference import brute_force_optimum, random_tiny_instance
+
+ROOT = Path(__file__).parent.parent
+
+
+@pytest.fixture(scope="module")
+def tiny_pairs():
+    rng = np.random.default_rng(20261216)
+    insts = [random_tiny_instance(rng, f"b{i:03d}", agile=i % 2 == 0) for i in range(240)]
+    return insts, np.array([brute_force_optimum(inst) for inst in insts])
+
+
+def test_bound_is_never_below_the_brute_force_optimum(tiny_pairs):
+    insts, optima = tiny_pairs
+    greedy = [solve_greedy(inst) for inst in insts]
+    starts = [[[o["window"] for o in seq] for seq in g.document["orbits"]] for g in greedy]
+    bounds = np.array([r.bound for r in lagrangian_bounds(insts, [g.report.value for g in greedy], 150, starts=starts)])
+    assert np.all(bounds >= optima - 1e-9), np.flatnonzero(bounds < optima - 1e-9)
+    fixed = np.arange(len(insts)) % 2 == 1
+    # informative, not loose: on fixed windows the bound is within a few % of the optimum on average
+    gap = (bounds - optima) / np.maximum(optima, 1e-9)
+    assert np.mean(gap[fixed & (optima > 0)]) < 0.10, np.mean(gap[fixed & (optima > 0)])
+
+
+def test_bound_never_rises_with_more_iterations(tiny_pairs):
+    insts, optima = tiny_pairs
+    runs = [np.array([r.bound for r in lagrangian_bounds(insts[:40], iterations=n, chunk=10)]) for n in (10, 40, 160)]
+    assert np.all(runs[1] <= runs[0] + 1e-12) and np.all(runs[2] <= runs[1] + 1e-12)
+    assert np.all(runs[2] >= optima[:40] - 1e-9) and np.sum(runs[2] < runs[0] - 1e-9) > 20  # and it does fall
+
+
+def _plain_longest_path(prize, units, follows):
+    """Every path in start order (subsets, each consecutive pair an edge) within the labels."""
+    import itertools
+
+    w = len(prize)
+    best = 0.0
+    for r in range(1, w + 1):
+        for subset in itertools.combinations(range(w), r):
+            if units[list(subset)].sum() > MEMORY_UNITS or any(not follows[a, b] for a, b in zip(subset, subset[1:])):
+                continue
+            best = max(best, float(prize[list(subset)].sum()))
+    return best
+
+
+def test_orbit_dp_equals_plain_enumeration():
+    rng = np.random.default_rng(3)
+    dp = jax.jit(jax.vmap(longest_path))
+    with jax.enable_x64(True):
+        for _ in range(6):
+            w = 8
+            prize = rng.normal(0.5, 1.0, (20, w))
+            units = rng.integers(0, 20, (20, w)).astype(np.int32)
+            follows = np.triu(rng.random((20, w, w)) < 0.6, 1)
+            value, chosen = dp(jnp.asarray(prize), jnp.asarray(units), jnp.asarray(follows))
+            for b in range(20):
+                want = _plain_longest_path(prize[b], units[b], follows[b])
+                assert float(value[b]) == pytest.approx(want, abs=1e-9)
+                picked = np.flatnonzero(np.asarray(chosen[b]))
+                assert float(prize[b][picked].sum()) == pytest.approx(want, abs=1e-9)  # the path it reports
+
+
+def test_dual_problem_orders_windows_and_keeps_every_feasible_pair(hand_instance):
+    d = dual_problem(hand_instance)
+    follows = np.asarray(d.follows)
+    # orbit 0 (fixed windows 0 [10,20], 1 [24,32]; agile 2): an agile orbit drops the order: all pairs
+    assert not bool(d.sequenced[0]) and follows[0, 0, 1] and follows[0, 1, 2]
+    assert int(np.asarray(d.units).max()) <= MEMORY_UNITS
+
+
+def test_bound_at_least_the_proven_optimum():
+    pytest.importorskip("ortools")
+    from jaxsat.baselines.exact import solve_exact
+
+    files = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[:3]
+    insts = [load_instance(f) for f in files]
+    for inst, r in zip(insts, lagrangian_bounds(insts, iterations=100)):
+        exact = solve_exact(inst, time_limit=30, workers=1)
+        assert exact.status == "OPTIMAL"
+        assert r.bound >= exact.value - 1e-6, inst.name
+
+
+def test_bound_command(tmp_path, capsys):
+    files = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[:2]
+    assert main(["bound", *map(str, files), "--iterations", "50"]) == 0
+    out = capsys.readouterr().out
+    for f in files:
+        row = next(line.split() for line in out.splitlines() if line.startswith(load_instance(f).name))
+        greedy, bound, gap = float(row[1]), float(row[2]), float(row[3].rstrip("%"))
+        assert bound >= greedy and gap == pytest.approx(100 * (1 - greedy / bound), abs=0.01)
+    assert main(["bound", str(files[0]), "--iterations", "0"]) == 2

@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: solve test test-all lint bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
+.PHONY: solve test test-all lint bench-bound bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -52,6 +52,11 @@ bench-c-bar: $(STAMP)
 	mkdir -p results && $(BIN)/python scripts/bench_c_bar.py --cases 9-10 9-30 --out results/c-bar.jsonl | tee results/c-bar.md
 	$(BIN)/python scripts/bench_c_bar.py --cases 21-200 15-500 --devices 2 --batch 512 2048 --policies uniform density \
 		--out results/c-bar.jsonl | tee -a results/c-bar.md
+
+## The bound's gap on 9-40..9-60 and generated 21-120, 42-120, 15-300 at 10 s per instance (docs/RESULTS.md "Upper bounds"): about 15 min.
+bench-bound: $(STAMP)
+	mkdir -p results && $(BIN)/python scripts/bench_bound.py --sets 9-40 9-50 9-60 --generated 21-120 42-120 15-300 \
+		--per-instance 10 --out results/bound.jsonl
 
 ## The paper's tables and figures (docs/RESULTS.md): about an hour on 2 cores (63 min measured); the quick one 2 min.
 experiment: $(STAMP)

@@ -7,9 +7,10 @@ The package reads as the data flow:
   search -> orbit ascent) -> schedule (-> checked document) -> check (the NumPy verdict) ->
   results (atomic files, reuse, summary.csv) ; `solve` composes these for `jaxsat solve`.
 Beside it: settings (the typed settings), errors (every bad input), solver_info (the solver block),
-baselines (greedy, CP-SAT), improve (orbit ascent), io (the ONERA importer), clouds (Monte Carlo
-cloud realisations), viz (pictures), parallel (devices, layouts, processes), experiments (the
-paper's protocol), bench, generate, memory, cli. Importing jaxsat does not start JAX's backend.
+bound (the Lagrangian upper bound), baselines (greedy, CP-SAT), improve (orbit ascent), io (the
+ONERA importer), clouds (Monte Carlo cloud realisations), viz (pictures), parallel (devices,
+layouts, processes), experiments (the paper's protocol), bench, generate, memory, cli. Importing
+jaxsat does not start JAX's backend.
 """
 
 from .check import CheckReport, check_schedule, expected_value

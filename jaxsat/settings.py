@@ -90,7 +90,8 @@ class Settings:
     devices: int | None = _setting(None, Rule(int, minimum=1, nullable=True, help=(
         "XLA devices (default: one host device per CPU core, or every local GPU); the same seed gives the same "
         "schedules on any number")))
-    seed: int = _setting(0, Rule(int, minimum=0, limit=SEED_LIMIT, limit_text="2^32-1"))
+    seed: int = _setting(0, Rule(int, minimum=0, limit=SEED_LIMIT, limit_text="2^32-1",
+                                 help="random seed: the same seed and inputs give the same schedules"))
     normalize: bool = _setting(False, Rule(bool, help="report value / total profit"))
 
     def __post_init__(self):

@@ -105,3 +105,19 @@ def test_bound_command(tmp_path, capsys):
         greedy, bound, gap = float(row[1]), float(row[2]), float(row[3].rstrip("%"))
         assert bound >= greedy and gap == pytest.approx(100 * (1 - greedy / bound), abs=0.01)
     assert main(["bound", str(files[0]), "--iterations", "0"]) == 2
+
+
+def test_zero_length_windows_at_one_instant_keep_the_bound_valid():
+    """Four zero-length windows at the same start with no setup may be observed in any order: the
+    orbit has no start order to keep, and the bound still holds every one of them."""
+    from jaxsat.instance import Instance, Orbit
+
+    w = 4
+    orbit = Orbit(memory_capacity=10.0, memory_rate=1.0, energy_capacity=10.0, energy_rate=1.0, task=np.arange(w),
+                  start=np.full(w, 10.0), end=np.full(w, 10.0), duration=np.zeros(w), latest_start=np.full(w, 10.0),
+                  p=np.full(w, 0.5), setup_time=np.zeros((w, w)), slew_energy=np.ones((w, w)) - np.eye(w))
+    inst = Instance(name="zero", profit=np.array([1.0, 2.0, 3.0, 4.0]), orbits=(orbit,))
+    assert not bool(dual_problem(inst).sequenced[0])
+    optimum = brute_force_optimum(inst)
+    assert optimum == pytest.approx(5.0)  # all four: sum w p
+    assert lagrangian_bounds([inst], iterations=50)[0].bound >= optimum - 1e-9

@@ -20,10 +20,12 @@ arithmetic) and memory in the labels: each window's memory need is rounded down 
 of MEMORY_UNITS-ths of the orbit's capacity (so every feasible schedule stays within the rounded
 capacity) and the DP keeps the best path per memory used; memory is priced too (mu_k), which
 recovers what the rounding gives away. Where an orbit has agile windows (latest
-start > start) the visiting order is not the start order: that orbit's term drops the sequencing
+start > start), or windows with equal starts that may follow each other, the visiting order is
+not the start order: that orbit's term drops the sequencing
 (any subset within the memory labels; still a relaxation, looser). Energy is priced (nu_k), with
 slew energy dropped (slew >= 0, so every feasible schedule meets the weaker budget). p = 1 is
-capped at 1 - EPS and the bound raised by sum_i w_i EPS to stay valid.
+capped at 1 - EPS and the bound raised by sum_i w_i EPS to stay valid; the budgets include the
+checker's tolerance (numerics.py).
 
 The prices start at the windows' marginal values in a given schedule (w_i p_v times the chance
 that the task's other observations fail) and are lowered by projected subgradient steps (Polyak's
@@ -46,7 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..instance import Instance
-from ..numerics import TIME_TOL
+from ..numerics import TIME_TOL, budget_tolerance
 
 EPS = 1e-12  # p is capped at 1 - EPS
 PAD = 8
@@ -118,23 +120,24 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None)
             units[k, :w] = np.where(need > 0, MEMORY_UNITS + 1, 0)  # no memory: only zero-need windows fit
         energy[k, :w] = o.energy_rate * o.duration[order]
         valid[k, :w] = True
-        capacity[:, k] = (o.memory_capacity, o.energy_capacity)
+        # the checker's tolerance included: a schedule it accepts may use that much more
+        capacity[:, k] = (o.memory_capacity + budget_tolerance(o.memory_capacity),
+                          o.energy_capacity + budget_tolerance(o.energy_capacity))
         for pos, j in enumerate(order):
             slots[int(o.task[j])].append(k * w_pad + pos)
-        sequenced[k] = not bool(np.any(o.latest_start > o.start + TIME_TOL))
-        later = np.triu(np.ones((w, w), bool), 1)
-        if not sequenced[k]:  # agile: any subset, in index order
-            follows[k, :w, :w] = later
-            continue
         start = o.start[order] - o.origin
         end = start + o.duration[order]
         setup = o.setup_time[np.ix_(order, order)]
         fits = end[:, None] + setup <= start[None, :] + TIME_TOL  # [u, v]: v right after u
-        # Start order: a feasible sequence of fixed windows never goes back in it (durations and
-        # setups >= 0); among windows with equal starts (zero durations and setups) the index order
-        # is used, with the pair's other order allowed too.
-        tie = np.isclose(start[:, None], start[None, :], rtol=0.0, atol=TIME_TOL)
-        follows[k, :w, :w] = later & (fits | (tie & fits.T))
+        # A feasible sequence of fixed windows never goes back in start order (durations and setups
+        # >= 0), except among windows with equal starts that may follow each other (zero durations
+        # and setups): such an orbit, like one with agile windows (latest start > start), has no
+        # order to keep, and its term drops the sequencing (any subset in index order).
+        tie = np.isclose(start[:, None], start[None, :], rtol=0.0, atol=TIME_TOL) & ~np.eye(w, dtype=bool)
+        agile = bool(np.any(o.latest_start > o.start + TIME_TOL)) or bool(np.any(tie & (fits | fits.T)))
+        sequenced[k] = not agile
+        later = np.triu(np.ones((w, w), bool), 1)
+        follows[k, :w, :w] = later if agile else later & fits
     task_windows = np.zeros((n_pad, r_pad), np.int32)
     task_slots = np.zeros((n_pad, r_pad), bool)
     for i, flat in enumerate(slots):

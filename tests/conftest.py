@@ -43,3 +43,19 @@ def tiny_instances():
 def write_instance(path: Path, inst) -> Path:
     path.write_text(json.dumps(instance_to_json(inst)))
     return path
+
+
+# Seconds each file takes on one worker (measured; README "Tests"). `make test` runs two xdist
+# workers with --dist loadfile, which hands out whole files in collection order: heaviest first
+# keeps the two workers busy until the end (longest-processing-time-first scheduling).
+FILE_SECONDS = {
+    "test_improve.py": 75, "test_parallel.py": 70, "test_experiment.py": 60, "test_solve.py": 50,
+    "test_paper_regression.py": 42, "test_bad_input.py": 40, "test_baselines.py": 30, "test_bound.py": 30,
+    "test_search.py": 25, "test_rollout.py": 20, "test_eosp.py": 15, "test_bench.py": 13,
+    "test_same_schedules.py": 11, "test_search_bruteforce.py": 10, "test_tree.py": 8,
+}
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(sorted(FILE_SECONDS, key=FILE_SECONDS.get, reverse=True))}
+    items.sort(key=lambda item: rank.get(Path(str(item.fspath)).name, len(rank)))  # stable: file order kept

@@ -28,9 +28,6 @@ class SolverInfo:
     def replace(self, **changes) -> SolverInfo:
         return dataclasses.replace(self, **changes)
 
-    def with_details(self, **details) -> SolverInfo:
-        return dataclasses.replace(self, details={**self.details, **details})
-
     def as_dict(self) -> dict:
         runtime = runtime_info()
         return {

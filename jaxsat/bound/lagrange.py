@@ -47,6 +47,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..check import failure_product
 from ..instance import Instance
 from ..numerics import TIME_TOL, budget_tolerance
 
@@ -209,8 +210,9 @@ def _relaxed_task(w, lam, a, slots):
     before = jnp.concatenate([jnp.zeros(1, a.dtype), jnp.cumsum(av)[:-1]])
     # y where this window's marginal value drops to its price: w e^-y = r
     stop = jnp.where(r > 0, jnp.log(jnp.maximum(w, 1e-300) / jnp.where(r > 0, r, 1.0)), jnp.inf)
-    take = jnp.where(jnp.isfinite(r) | (r == -jnp.inf), jnp.clip((stop - before) / jnp.where(av > 0, av, 1.0), 0.0, 1.0), 0.0)
-    take = jnp.where(av > 0, take, jnp.where(r == -jnp.inf, 1.0, 0.0))
+    # (a = 0 windows: taken whole where lambda < 0, ratio -inf; padding: ratio +inf, never taken)
+    part = jnp.clip((stop - before) / jnp.where(av > 0, av, 1.0), 0.0, 1.0)
+    take = jnp.where(jnp.isfinite(r) & (av > 0), part, jnp.where(r == -jnp.inf, 1.0, 0.0))
     y = jnp.sum(take * av)
     value = w * (1.0 - jnp.exp(-y)) - jnp.sum(take * lv)
     return value, jnp.zeros_like(take).at[order].set(take)
@@ -315,19 +317,11 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
 def initial_prices(inst: Instance, shape, start: list[list[int]] | None) -> np.ndarray:
     """[M * W] lambda_v = w_i p_v times the chance the task's observations outside v's orbit fail in
     `start` (its marginal value there; no schedule: w_i p_v / 2)."""
-    m_pad, w_pad = shape[0], shape[1]
-    lam = np.zeros(m_pad * w_pad)
-    fail = np.ones(inst.num_tasks)
-    per_orbit = [np.ones(inst.num_tasks) for _ in inst.orbits]
-    if start is not None:
-        for k, (o, seq) in enumerate(zip(inst.orbits, start)):
-            for j in seq:
-                miss = 1.0 - min(o.p[j], 1.0 - EPS)
-                fail[o.task[j]] *= miss
-                per_orbit[k][o.task[j]] *= miss
+    w_pad = shape[1]
+    lam = np.zeros(shape[0] * w_pad)
     for k, (o, order) in enumerate(zip(inst.orbits, window_order(inst))):
         task = o.task[order]
-        outside = fail[task] / per_orbit[k][task] if start is not None else 0.5
+        outside = failure_product(inst, start, skip_orbit=k)[task] if start is not None else 0.5
         lam[k * w_pad : k * w_pad + o.num_windows] = inst.profit[task] * o.p[order] * outside
     return lam
 

@@ -60,15 +60,20 @@ def remove_stale_temporaries(folder: Path) -> int:
     return count
 
 
+def _existing_ancestor(path: Path) -> Path:
+    """`path` itself, or its nearest ancestor that exists (where its folders would be made)."""
+    while not path.exists():
+        path = path.parent
+    return path
+
+
 def check_output_folder(out: Path, names: Sequence[str]) -> None:
     """Refuse, before any work, an output folder that cannot take the files a run will write:
     not a folder, not writable, or holding a folder where a schedule or summary.csv must go."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputError(str(out), "--out", "exists and is not a folder")
-    ancestor = out
-    while not ancestor.exists():
-        ancestor = ancestor.parent
+    ancestor = _existing_ancestor(out)
     if not ancestor.is_dir():
         raise OutputError(str(out), "--out", f"{ancestor} is not a folder")
     if not os.access(ancestor, os.W_OK | os.X_OK):
@@ -83,8 +88,6 @@ def check_output_file(path: Path, option: str) -> None:
     path = Path(path)
     if path.is_dir():
         raise OutputError(str(path), option, "is a folder; give the file to write")
-    ancestor = path.parent
-    while not ancestor.exists():
-        ancestor = ancestor.parent
+    ancestor = _existing_ancestor(path.parent)
     if not ancestor.is_dir():
         raise OutputError(str(path), option, f"{ancestor} is not a folder")

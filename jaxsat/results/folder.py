@@ -67,7 +67,7 @@ def reusable(instances: Sequence[Instance], out: Path, settings: Settings, force
         if changed:
             k = changed[0]
             raise OutputError(str(path), f"solver.config.{k}",
-                                f"made with {k} = {before.get(k)!r}, this run has {wanted[k]!r}; use --force to re-solve")
+                              f"made with {k} = {before.get(k)!r}, this run has {wanted[k]!r}; use --force to re-solve")
         if check_schedule(inst, doc).feasible:
             reused += 1
         else:

@@ -2,7 +2,8 @@
 
 The search preallocates its tree (`tree.Tree`: simulations + 1 nodes per instance, each holding its
 children, legal mask and env state) and runs B rollout lanes per instance; the orbit ascent does
-the same for one-orbit subproblems, every orbit of every instance at once. The estimate counts
+the same for one-orbit subproblems, every orbit of every instance at once; the recreate pass holds
+B candidate lanes per instance (`recreate_bytes`). The estimate counts
 those arrays per shape bucket and doubles the trees (a while loop may hold a copy); a run above the
 limit (default 75 % of the machine's memory, `--max-memory GIB`) is refused with the amount needed
 and the options that lower it, instead of dying in the allocator minutes later.
@@ -37,12 +38,25 @@ def search_bytes(shape: tuple[int, int, int], batch: int, simulations: int, batc
     return batch * (2 * tree + problem + lanes)
 
 
+def recreate_bytes(shape: tuple[int, int, int], batch: int, lanes: int, orbits_per_move: int) -> int:
+    """Estimated bytes of one recreate pass over `batch` problems of bucket `shape`: per lane and
+    orbit of a move, the outside failure products [M, N] and the gap's carry ([W] used and
+    segment, [N] failure products); per instance the problem, two schedules and the timeline."""
+    m, w, n = shape
+    problem = 4 * m * w * (2 * w + 8) + 4 * n
+    lanes_bytes = lanes * orbits_per_move * 4 * (m * n + 3 * w + 2 * n + 16)
+    return batch * (problem + 4 * m * (8 * w + n) + lanes_bytes)
+
+
 def estimate(instances: Sequence[Instance], settings: Settings) -> tuple[int, str]:
     """(bytes, what) of the largest stage of a solve: the main search of a bucket, or the ascent."""
     worst = (0, "nothing")
     for shape, members in group_by_bucket(instances).items():
         main = search_bytes(shape, len(members), settings.simulations, settings.batch_rollouts)
         worst = max(worst, (main, f"the main search of {len(members)} instance(s) in bucket {shape}"))
+        if settings.improve == "recreate":
+            need = recreate_bytes(shape, len(members), settings.recreate_lanes, settings.recreate_orbits)
+            worst = max(worst, (need, f"the recreate pass of {len(members)} instance(s) in bucket {shape}"))
         if settings.improve == "orbits":
             orbits = sum(instances[i].num_orbits for i in members)
             ascent = search_bytes((8,) + shape[1:], orbits, settings.improve_simulations, settings.improve_batch_rollouts)
@@ -60,7 +74,7 @@ def check_memory(instances: Sequence[Instance], settings: Settings, max_memory_g
         raise FlagError(
             "jaxsat solve", "--simulations",
             f"{what} needs about {need / GIB:.1f} GiB, above the {limit / GIB:.1f} GiB limit (--max-memory); "
-            "lower --simulations, --batch-rollouts or --improve-simulations, or solve fewer files per call")
+            "lower --simulations, --batch-rollouts, --recreate-lanes or --improve-simulations, or solve fewer files per call")
 
 
-__all__ = ["check_memory", "estimate", "search_bytes", "physical_memory"]
+__all__ = ["check_memory", "estimate", "physical_memory", "recreate_bytes", "search_bytes"]

@@ -1,10 +1,13 @@
-"""What `jaxsat solve` runs: warm start → batched MCTS → orbit ascent, every stage checked.
+"""What `jaxsat solve` runs: warm start → batched MCTS → improvement pass, every stage checked.
 
 1. warm start (`warm_start = "greedy"`): the greedy insertion schedule of each instance (NumPy);
 2. the main search (`engine.Solver`): the batched MCTS of `core/search.py` over all instances at once,
-   for `simulations` simulations or its share of `time_limit`;
-3. the better of the two, by the checker's value, is the start of the improvement pass
-   (`improve = "orbits"`, `improve/orbit_ascent.py`), which only ever keeps moves that raise it.
+   for `simulations` simulations or its share (`search_share`) of `time_limit`;
+3. the better of the two, by the checker's value, is the start of the improvement pass, which
+   never returns less than its start: `improve = "recreate"` (the default) is the batched ruin and
+   recreate of `core/recreate.py`, B randomised completions per instance and step on every device;
+   `improve = "orbits"` is the NumPy orbit ascent of `improve/orbit_ascent.py` (configs/ascent.toml,
+   the default until the recreate pass replaced it).
 The result carries the checker's value of the final schedule and, in its `solver` block, the value
 and seconds of every stage, so a reader sees what each one earned (docs/RESULTS.md, ablation).
 
@@ -21,18 +24,17 @@ from collections.abc import Sequence
 
 from .baselines.greedy import greedy_until
 from .engine import Solver, SolveResult
-from .improve import orbit_ascent
+from .improve import orbit_ascent, recreate_pass
 from .instance import Instance
 from .parallel.devices import resolve as resolve_devices
 from .schedule import checked_document, realize
 from .settings import Settings
 
-# With a time limit and the improvement pass on, the main search gets this share of the time (the
-# rest goes to the ascent, which gains more per second on every set measured: docs/RESULTS.md).
-MAIN_SEARCH_SHARE = 0.1
 # The greedy warm start may use at most this share of a time limit; where it needs more (15-300,
 # 15-500: minutes per instance) it stops early and its partial, feasible schedule is the candidate.
 WARM_START_SHARE = 0.3
+# The `winner` a schedule names when the improvement pass raised it (summary.csv's column).
+WINNER = {"recreate": "recreate", "orbits": "ascent"}
 
 
 def solve_instances(instances: Sequence[Instance], settings: Settings, progress=None) -> list[SolveResult]:
@@ -41,7 +43,7 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     devices = resolve_devices(settings.devices)
     solver = Solver(settings.search_config(), seed=settings.seed, devices=devices)
     warm = settings.warm_start == "greedy"
-    improve = settings.improve == "orbits"
+    improve = settings.improve != "none"
     if not warm and not improve:
         return solver.solve(instances) if limit is None else solver.solve_timed(instances, limit, progress)
 
@@ -56,7 +58,7 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     if left is None:
         searched = solver.solve(instances)
     else:
-        searched = solver.solve_timed(instances, left * (MAIN_SEARCH_SHARE if improve else 1.0), progress)
+        searched = solver.solve_timed(instances, left * (settings.search_share if improve else 1.0), progress)
     starts, origins, greedy_values = [], [], []
     for inst, g, r in zip(instances, greedy, searched):
         tree_windows = [[obs["window"] for obs in seq] for seq in r.document["orbits"]]
@@ -69,19 +71,10 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
             starts.append(tree_windows)
             origins.append(r.winner)
 
-    ascent = None
+    improved = None
     if improve:
         spent = greedy_seconds + sum(r.seconds for r in searched)
-        ascent = orbit_ascent(
-            instances,
-            starts,
-            settings.improve_config(),
-            seed=settings.seed,
-            devices=devices,
-            max_sweeps=settings.improve_sweeps if limit is None else 1_000_000,
-            time_limit=None if limit is None else max(0.0, limit - spent),
-            progress=progress,
-        )
+        improved = _improve(instances, starts, settings, devices, None if limit is None else max(0.0, limit - spent), progress)
 
     results = []
     for i, (inst, r) in enumerate(zip(instances, searched)):
@@ -93,25 +86,16 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
         details["search_value"] = r.report.value
         times = {**r.info.times, "seconds": seconds, "greedy_seconds": greedy_seconds / len(instances)}
         rollouts = r.rollouts
-        if ascent is not None:
-            a = ascent[i]
+        if improved is not None:
+            a = improved[i]
             if a.value > a.start_value:
-                windows, winner = a.windows, "ascent"
+                windows, winner = a.windows, WINNER[settings.improve]
             seconds += a.seconds
-            times.update(seconds=seconds, compile_seconds=times["compile_seconds"] + a.compile_seconds, improve_seconds=a.seconds)
-            details["improve"] = {
-                "name": "orbits",
-                "start": origins[i],
-                "start_value": a.start_value,
-                "sweeps": a.sweeps,
-                "moves": a.moves,
-                "kicks": a.kicks,
-                "exact_orbits": a.exact_orbits,
-                "simulations": a.simulations,
-                "simulations_per_orbit": settings.improve_simulations,
-                "batch_rollouts": settings.improve_batch_rollouts,
-            }
-            rollouts += a.simulations * settings.improve_batch_rollouts
+            # improve_cpu_per_wall: process CPU time / wall time over the pass (how busy the cores were)
+            times.update(seconds=seconds, compile_seconds=times["compile_seconds"] + a.compile_seconds, improve_seconds=a.seconds,
+                         improve_cpu_per_wall=a.cpu_per_wall)
+            details["improve"] = {**a.details(), "start": origins[i]}
+            rollouts += a.rollouts
         details["rollouts_total"] = rollouts
         plan = realize(inst, windows)
         info = r.info.replace(winner=winner, repaired=r.info.repaired + plan.repaired, times=times, details=details)
@@ -119,3 +103,16 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
         results.append(dataclasses.replace(r, document=document, report=report, winner=winner, seconds=seconds, rollouts=rollouts,
                                            compile_seconds=times["compile_seconds"], info=info))
     return results
+
+
+def _improve(instances, starts, settings: Settings, devices: int, time_limit: float | None, progress):
+    """The improvement pass `settings.improve` from `starts`: per instance a result with windows,
+    value, start_value, seconds, compile_seconds, rollouts and details()."""
+    if settings.improve == "recreate":
+        steps = settings.recreate_steps if time_limit is None else 2**31 - 1  # with a limit: until the time is spent
+        return recreate_pass(instances, starts, settings.recreate_lanes, steps, settings.seed,
+                             time_limit, devices, settings.recreate_completion, settings.recreate_tolerance,
+                             settings.recreate_orbits, progress)
+    return orbit_ascent(instances, starts, settings.improve_config(), seed=settings.seed, devices=devices,
+                        max_sweeps=settings.improve_sweeps if time_limit is None else 1_000_000, time_limit=time_limit,
+                        progress=progress)

@@ -17,13 +17,14 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from .core.recreate import COMPLETIONS
 from .core.rollout import POLICIES
 from .core.search import SearchConfig
 from .core.variants import VARIANTS
 from .errors import ConfigError, FlagError, InputError
 
 WARM_STARTS = ("greedy", "none")
-IMPROVERS = ("orbits", "none")
+IMPROVERS = ("recreate", "orbits", "none")
 SEED_LIMIT = 2**32
 
 
@@ -34,6 +35,7 @@ class Rule:
     kind: type | tuple[type, ...]  # int, float (an int is accepted and stored as float), str, bool
     choices: tuple[str, ...] = ()
     minimum: float | None = None  # inclusive
+    maximum: float | None = None  # inclusive
     positive: bool = False  # > 0 (and finite)
     nullable: bool = False  # None allowed (e.g. no time limit)
     limit: float | None = None  # exclusive upper bound
@@ -56,7 +58,10 @@ class Rule:
         if self.positive and not value > 0:
             raise ValueError(f"must be a finite number > 0, got {value}")
         if self.limit is not None and not (self.minimum or 0) <= value < self.limit:
-            raise ValueError(f"must be an integer in {self.minimum or 0:g}..{self.limit_text}, got {value}")
+            what = "a number" if numeric else "an integer"
+            raise ValueError(f"must be {what} in {self.minimum or 0:g}..{self.limit_text}, got {value}")
+        if self.maximum is not None and value > self.maximum:
+            raise ValueError(f"must be <= {self.maximum:g}, got {value}")
         if self.minimum is not None and value < self.minimum:
             raise ValueError(f"must be >= {self.minimum:g}, got {value}")
         return float(value) if numeric else value
@@ -77,7 +82,22 @@ class Settings:
     rollout_policy: str = _setting("density", Rule(str, POLICIES, help="uniform: the paper's; density (default): see jaxsat/core/rollout.py"))
     commit_every: int = _setting(0, Rule(int, minimum=0, help="progressive commitment: re-root the main tree after this many simulations (0: one tree)"))
     warm_start: str = _setting("greedy", Rule(str, WARM_STARTS, help="greedy (default): the greedy schedule is a candidate and may start the ascent"))
-    improve: str = _setting("orbits", Rule(str, IMPROVERS, help="orbits (default): orbit-by-orbit ascent after the search (jaxsat/improve/)"))
+    improve: str = _setting("recreate", Rule(str, IMPROVERS, help=(
+        "recreate (default): batched ruin and recreate in JAX after the search (jaxsat/core/recreate.py); "
+        "orbits: the NumPy orbit-by-orbit ascent (configs/ascent.toml); none")))
+    search_share: float = _setting(0.1, Rule(float, minimum=0, maximum=1, help=(
+        "share of --time-limit the main tree search gets when an improvement pass follows (0: one simulation, "
+        "so the greedy schedule starts the pass)")))
+    recreate_lanes: int = _setting(256, Rule(int, minimum=1, help="candidate moves per instance and step in the recreate pass (one batch)"))
+    recreate_steps: int = _setting(2000, Rule(int, minimum=0, help="recreate steps per instance without --time-limit (with it: the most)"))
+    recreate_completion: str = _setting("random", Rule(str, COMPLETIONS, help=(
+        "random (default): each gap refilled by a randomised density completion; greedy: its deterministic counterpart")))
+    recreate_orbits: int = _setting(1, Rule(int, minimum=1, maximum=2, help=(
+        "orbits each recreate move rebuilds: 1, or 2 (the second sees the first's new observations, so a task can "
+        "move between orbits in one move)")))
+    recreate_tolerance: float = _setting(0.01, Rule(float, minimum=0, limit=1, limit_text="1 (exclusive)", help=(
+        "the recreate pass may walk to schedules within this share of its best value to leave a local optimum; "
+        "the share cools linearly to 0 over the pass")))
     # 1: each one-orbit search is the best of its improve_batch_rollouts rollouts. Measured better
     # than 512 on all six shapes tried at 10 s per instance (docs/RESULTS.md, ablation): cheap
     # responses leave the ascent more sweeps and restarts.

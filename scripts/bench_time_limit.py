@@ -45,6 +45,17 @@ ABLATION = {
     "budget-rollouts": {"improve": "none", "warm_start": "none", "rollout_policy": "budget", **BIG},
     "ascent-1-sim": {"improve_simulations": 1},  # the ascent's one-orbit searches cut to one expansion (128 rollouts)
     "paper-max": {"improve": "none", "warm_start": "none", "rollout_policy": "uniform", "simulations": 65536},
+    # The recreate pass (the default since issue 16) against the pipeline it replaced, and its parts.
+    "ascent": {"improve": "orbits"},  # configs/ascent.toml: the default before issue 16
+    "recreate-greedy": {"recreate_completion": "greedy"},  # deterministic completions: same moves, no randomness
+    "no-search": {"search_share": 0.0},  # greedy straight into the recreate pass
+    "tolerance-0": {"recreate_tolerance": 0.0},
+    "tolerance-0.005": {"recreate_tolerance": 0.005},
+    "tolerance-0.02": {"recreate_tolerance": 0.02},
+    "lanes-128": {"recreate_lanes": 128},
+    "lanes-512": {"recreate_lanes": 512},
+    "two-orbit-moves": {"recreate_orbits": 2},
+    "lanes-2048": {"recreate_lanes": 2048},
 }
 
 
@@ -108,7 +119,8 @@ def main() -> int:
                     "seconds_per_instance": float(np.mean([r.seconds for r in results])), "wall_seconds": wall,
                     "compile_seconds": float(max(r.compile_seconds for r in results)),
                     "vs_optimum_worst": float(min(opt)) if opt else None, "vs_optimum_mean": float(np.mean(opt)) if opt else None,
-                    "optima": len(opt), "settings": settings, **runtime_info(),
+                    "optima": len(opt), "settings": settings.as_dict(), **runtime_info(),
+                    "values": {inst.name: float(v) for inst, v in zip(instances, values)},
                 }
                 with open(args.out, "a") as f:
                     f.write(json.dumps(row) + "\n")

@@ -133,3 +133,83 @@ def plain_greedy_windows(inst: Instance) -> list[list[int]]:
         fail[inst.orbits[k].task[j]] *= 1.0 - inst.orbits[k].p[j]
         energy_used[k] = fits(inst.orbits[k], seqs[k])[2]
         options[k] = options_of(k)
+
+
+def plain_recreate(problem, seq: list[list[int]], k: int, cut: int, resume: int, scores: np.ndarray, greedy: bool) -> list[int]:
+    """The windows `core.recreate.recreate` puts between positions cut and resume of orbit k, by a
+    plain loop over the padded NumPy arrays of `problem` (float32 arithmetic in the kernel's order).
+
+    scores[t] ([W + 1] uint32): the random stream's scores at step t. A fitting window is a
+    candidate when its score's top bit is set (`greedy`: always); the densest candidate is taken
+    (ties within the kernel's 2^-11 relative band: the higher index); with none, the fitting window
+    of the highest score; with no fitting window the gap is closed."""
+    f = np.float32
+    row = seq[k]
+    w = problem["task"].shape[1]
+
+    def step(last, time, j):  # (begin, slew) of window j after `last` ended at `time`
+        if last is None:
+            return problem["start"][k, j], f(0)
+        return max(problem["start"][k, j], f(time + problem["setup"][k, last, j])), problem["slew"][k, last, j]
+
+    # Running sums over the current sequence, as the kernel's timeline keeps them.
+    begins, finishes, memory_sum, energy_sum, slew_in = [], [], [f(0)], [f(0)], []
+    last, time = None, f(0)
+    for j in row:
+        begin, slew = step(last, time, j)
+        begins.append(begin)
+        slew_in.append(slew)
+        time = f(begin + problem["duration"][k, j])
+        finishes.append(time)
+        memory_sum.append(f(memory_sum[-1] + problem["memory_need"][k, j]))
+        energy_sum.append(f(f(energy_sum[-1] + problem["energy_need"][k, j]) + slew))
+        last = j
+    head, tail = row[:cut], row[resume:]
+    last = head[-1] if head else None
+    time = finishes[cut - 1] if head else f(0)
+    memory, energy = memory_sum[cut], energy_sum[cut]
+    tail_begin = begins[resume] if tail else np.inf
+    tail_memory = f(memory_sum[len(row)] - memory_sum[resume])
+    tail_energy = f(f(energy_sum[len(row)] - energy_sum[resume]) - (slew_in[resume] if tail else f(0)))
+    fail = np.ones(problem["profit"].shape[0])
+    for o, orbit_row in enumerate(seq):
+        for j in (orbit_row if o != k else head + tail):
+            fail[problem["task"][o, j]] *= 1.0 - float(problem["p"][o, j])
+    used = set(head + tail)
+    out = []
+    for t in range(w + 1):
+        fitting, best, best_key = [], None, None
+        for j in range(w):
+            if j in used or problem["latest"][k, j] == -np.inf:
+                continue
+            begin, slew = step(last, time, j)
+            finish = f(begin + problem["duration"][k, j])
+            into_setup = problem["setup"][k, j, tail[0]] if tail else f(0)
+            into_slew = problem["slew"][k, j, tail[0]] if tail else f(0)
+            fits = (begin <= problem["latest"][k, j] and f(finish + into_setup) <= tail_begin
+                    and f(f(memory + problem["memory_need"][k, j]) + tail_memory) <= problem["memory_capacity"][k]
+                    and f(f(f(f(energy + problem["energy_need"][k, j]) + slew) + into_slew) + tail_energy)
+                    <= problem["energy_capacity"][k])
+            if not fits:
+                continue
+            fitting.append(j)
+            if not (greedy or scores[t, j] >> 31):
+                continue
+            now = time if last is not None else f(0)
+            task = problem["task"][k, j]
+            density = f(f(f(problem["profit"][task]) * f(fail[task])) * problem["p"][k, j]) / max(f(finish - now), f(1e-3))
+            key = (int(np.float32(density).view(np.uint32)) & ~0xFFF) | j
+            if best_key is None or key > best_key:
+                best, best_key = j, key
+        if not fitting:
+            return out
+        j = best if best is not None else max(fitting, key=lambda i: scores[t, i])
+        begin, slew = step(last, time, j)
+        time = f(begin + problem["duration"][k, j])
+        memory = f(memory + problem["memory_need"][k, j])
+        energy = f(f(energy + problem["energy_need"][k, j]) + slew)
+        fail[problem["task"][k, j]] *= 1.0 - float(problem["p"][k, j])
+        used.add(j)
+        last = j
+        out.append(j)
+    return out

@@ -1,4 +1,5 @@
-"""The default pipeline (greedy warm start -> batched MCTS -> orbit ascent) and its parts.
+"""The default pipeline (greedy warm start -> batched MCTS -> recreate pass, or the orbit ascent of
+configs/ascent.toml) and its parts.
 
 - the one-orbit subproblem is exactly that orbit's share of the objective (any change of the orbit
   changes the whole value by the change of its share);
@@ -27,7 +28,9 @@ from conftest import SMALL, write_instance
 from reference import brute_force_optimum
 
 # Small budgets shared by these tests (compiled searches are reused across them).
-FAST = Settings(simulations=64, batch_rollouts=64, improve_simulations=64, improve_batch_rollouts=32, improve_sweeps=6)
+FAST = Settings(simulations=64, batch_rollouts=64, improve_simulations=64, improve_batch_rollouts=32, improve_sweeps=6,
+                recreate_lanes=32, recreate_steps=60)
+IMPROVERS = ("recreate", "orbits")
 
 
 @pytest.fixture(scope="module")
@@ -70,16 +73,18 @@ def test_progressive_commitment_finds_every_optimum(tiny_instances, optima):
         assert np.mean([r.document["solver"]["tree_max_depth"] for r in results]) > 3
 
 
-def test_pipeline_finds_every_optimum(tiny_instances, optima):
-    results = solve_instances(tiny_instances, FAST.replace(variant="max"))
+@pytest.mark.parametrize("improve", IMPROVERS)
+def test_pipeline_finds_every_optimum(tiny_instances, optima, improve):
+    results = solve_instances(tiny_instances, FAST.replace(variant="max", improve=improve))
     values = np.array([r.report.value for r in results])
     assert all(check_schedule(r.instance, r.document).feasible for r in results)
     np.testing.assert_allclose(values, optima, rtol=1e-9)
 
 
-def test_pipeline_never_below_its_stages(nine_orbit, tiny_instances):
+@pytest.mark.parametrize("improve", IMPROVERS)
+def test_pipeline_never_below_its_stages(nine_orbit, tiny_instances, improve):
     instances = nine_orbit + tiny_instances[:4]
-    results = solve_instances(instances, FAST)
+    results = solve_instances(instances, FAST.replace(improve=improve))
     main_only = Solver(dataclasses.replace(SMALL, simulations=64, batch_rollouts=64), seed=0).solve(instances)
     for r, m in zip(results, main_only):
         greedy = solve_greedy(r.instance).report.value
@@ -89,16 +94,22 @@ def test_pipeline_never_below_its_stages(nine_orbit, tiny_instances):
         assert block["warm_start"]["value"] == pytest.approx(greedy)
         assert block["search_value"] == pytest.approx(m.report.value)
         assert block["improve"]["start_value"] == pytest.approx(max(greedy, m.report.value))
-    # On the 9-orbit instances the ascent both searched dense orbits and answered sparse ones exactly.
+        assert block["improve"]["name"] == improve
     for r in results[: len(nine_orbit)]:
-        improve = r.document["solver"]["improve"]
-        assert improve["simulations"] > 0 and improve["exact_orbits"] < r.instance.num_orbits
+        block = r.document["solver"]["improve"]
+        if improve == "orbits":  # the ascent both searched dense orbits and answered sparse ones exactly
+            assert block["simulations"] > 0 and block["exact_orbits"] < r.instance.num_orbits
+        else:  # every step ran, and some moves raised the value
+            assert block["steps"] == 60 and block["lanes"] == 32 and block["improved"] > 0
+            assert r.winner == "recreate" and r.rollouts >= 60 * 32
         assert r.report.value > r.document["solver"]["warm_start"]["value"]
 
 
 def test_value_never_drops_as_the_budget_grows(nine_orbit):
+    """(The ascent's sweeps; the recreate pass cools its tolerance over its planned steps, so runs
+    of different lengths walk differently: its guarantee is never below the start.)"""
     inst = nine_orbit[:1]
-    values = [solve_instances(inst, FAST.replace(improve_sweeps=sweeps))[0].report.value for sweeps in (1, 2, 4)]
+    values = [solve_instances(inst, FAST.replace(improve="orbits", improve_sweeps=sweeps))[0].report.value for sweeps in (1, 2, 4)]
     assert all(b >= a - 1e-9 for a, b in zip(values, values[1:])), values
     runs = Solver(dataclasses.replace(SMALL, commit_every=8), seed=0).solve_anytime(inst, [16, 64, 256])
     anytime = [runs[b][0].report.value for b in (16, 64, 256)]
@@ -115,8 +126,8 @@ def test_ascent_same_alone_and_batched(nine_orbit, tiny_instances):
 
 
 def test_time_limit_is_kept(tmp_path):
-    """A 9-30 file with a 3 s limit: search seconds within 20 % of the limit (its orbits are all
-    enumerable, so the ascent uses the whole time), the call within the limit + compile + 2 s.
+    """A 9-30 file with a 3 s limit: search seconds within 20 % of the limit (the recreate pass
+    runs until the time is spent), the call within the limit + compile + 2 s.
     (Small rollout batches: the limit, not the budget, must bind.)"""
     path = write_instance(tmp_path / "i.json", generate_instance("9-30", 0, 11))
     out = tmp_path / "out"
@@ -127,7 +138,7 @@ def test_time_limit_is_kept(tmp_path):
     doc = json.loads((out / "9-30_s11_00.schedule.json").read_text())
     times = doc["solver"]["times"]
     assert 0.8 * 3 <= times["seconds"] <= 1.2 * 3, times
-    assert wall <= 1.2 * 3 + times["compile_seconds"] + 2.0  # compile: the main search's and the ascent's
+    assert wall <= 1.2 * 3 + times["compile_seconds"] + 2.0  # compile: the main search's and the recreate pass's
     assert doc["solver"]["time_limit"] == 3.0 and doc["solver"]["simulations"] >= 1
     assert (out / "summary.csv").read_text().splitlines()[0].split(",")[4] == "simulations"
 

@@ -1,6 +1,8 @@
-"""Behaviour kept through the restructuring: the default pipeline at a fixed budget gives, window for
-window, the schedules recorded before it (tests/fixtures/default-9-30-9ec8dc7.json, made at commit
-9ec8dc7 with the same settings), like the paper configurations' fixture (test_paper_regression.py)."""
+"""Behaviour kept through the restructuring: the pipeline that was the default until issue 16 (greedy
+-> MCTS -> orbit ascent, configs/ascent.toml) gives at a fixed budget, window for window, the
+schedules recorded before the restructuring (tests/fixtures/default-9-30-9ec8dc7.json, made at
+commit 9ec8dc7 with the same settings), like the paper configurations' fixture
+(test_paper_regression.py)."""
 
 import json
 from pathlib import Path
@@ -17,8 +19,8 @@ RECORD = json.loads((FIXTURES / "default-9-30-9ec8dc7.json").read_text())
 
 
 def test_default_pipeline_reproduces_recorded_schedules():
-    settings = Settings(**RECORD["settings"])
-    assert settings.warm_start == "greedy" and settings.improve == "orbits"  # the default pipeline
+    settings = Settings(**RECORD["settings"], improve="orbits")  # the default when the fixture was made
+    assert settings.warm_start == "greedy" and settings.search_share == 0.1
     instances = [load_instance(ROOT / f) for f in RECORD["instances"]]
     for r in solve_instances(instances, settings):
         want = RECORD["schedules"][r.instance.name]

@@ -63,6 +63,18 @@ class AscentResult:
     simulations: int  # one-orbit search simulations spent on this instance (all its orbits, all sweeps)
     seconds: float  # this instance's share of the pass's time, compile excluded
     compile_seconds: float  # compile time of the pass's one-orbit searches (0 when reused)
+    cpu_per_wall: float = 0.0  # process CPU seconds / wall seconds over the pass: how busy the cores were
+    simulations_per_orbit: int = 1  # the one-orbit search's tree capacity
+    batch_rollouts: int = 128  # its rollouts per expansion
+
+    @property
+    def rollouts(self) -> int:
+        return self.simulations * self.batch_rollouts
+
+    def details(self) -> dict:
+        return {"name": "orbits", "start_value": self.start_value, "sweeps": self.sweeps, "moves": self.moves,
+                "kicks": self.kicks, "exact_orbits": self.exact_orbits, "simulations": self.simulations,
+                "simulations_per_orbit": self.simulations_per_orbit, "batch_rollouts": self.batch_rollouts}
 
 
 def _set_matrix(orbit) -> tuple[list[tuple[int, ...]], np.ndarray] | None:
@@ -107,7 +119,7 @@ def orbit_ascent(
 
     `config` is the one-orbit search's. `time_limit`: seconds for the whole pass, compile time
     excluded (None: `max_sweeps` sweeps, deterministic for a fixed seed)."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     compile_seconds = 0.0
 
     def remaining() -> float:
@@ -190,10 +202,13 @@ def orbit_ascent(
     for a in range(len(instances)):
         if values[a] > best[a][0]:
             best[a] = (values[a], current[a])
-    seconds = (time.perf_counter() - t0 - compile_seconds) / max(1, len(instances))
+    wall = time.perf_counter() - t0
+    busy = (time.process_time() - cpu0) / max(wall, 1e-9)
+    seconds = (wall - compile_seconds) / max(1, len(instances))
     return [
         AscentResult(best[a][1], best[a][0], start_values[a], sweeps[a], moves[a], kicks[a],
-                     sum(t is not None for t in tables[a]), simulations[a], seconds, compile_seconds)
+                     sum(t is not None for t in tables[a]), simulations[a], seconds, compile_seconds, busy,
+                     config.simulations, config.batch_rollouts)
         for a in range(len(instances))
     ]
 

@@ -69,18 +69,20 @@ def shard(layout: Layout, fn, in_specs, out_specs):
 
 
 def split_lanes(evaluate, shards: int):
-    """The search's rollout step (`core.search.Evaluate`) with each expansion's B lanes split over
-    `shards` devices of the "lanes" layout: each device runs its ceil(B / D) lanes (the last lane
-    repeated as padding) and an all_gather returns all B in lane order, so the values, and
-    everything computed from them, equal the one-device ones. Called inside `shard`."""
+    """A batched lane step (the search's `core.search.Evaluate`, the improver's
+    `core.recreate.candidates`: lane keys [B, 2] last, a pytree with a leading [B] out) with the B
+    lanes split over `shards` devices of the "lanes" layout: each device runs its ceil(B / D)
+    lanes (the last lane repeated as padding) and an all_gather returns all B in lane order, so the
+    values, and everything computed from them, equal the one-device ones. Called inside `shard`."""
     if shards == 1:
         return evaluate
 
-    def split(problem, state, lane_keys):
+    def split(*args):
+        *operands, lane_keys = args
         b = lane_keys.shape[0]
         per = -(-b // shards)
         lanes = jax.lax.axis_index(AXIS) * per + jnp.arange(per)
-        local = evaluate(problem, state, lane_keys[jnp.minimum(lanes, b - 1)])
-        return jax.lax.all_gather(local, AXIS, tiled=True)[:b]
+        local = evaluate(*operands, lane_keys[jnp.minimum(lanes, b - 1)])
+        return jax.tree.map(lambda x: x[:b], jax.lax.all_gather(local, AXIS, tiled=True))
 
     return split

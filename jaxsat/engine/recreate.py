@@ -1,0 +1,64 @@
+"""The compiled ruin-and-recreate pass of one bucket: jit (and shard_map over devices) around
+`core.recreate`, vmapped over the bucket's instances.
+
+One executable per (shapes, lanes, completion, orbits per move, layout), shared by every call in the process; the first
+and last step are runtime arguments, so one compile serves every chunk size, and a pass cut into
+chunks equals one long run (step i always uses fold_in(key, i)).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+from jax.sharding import PartitionSpec
+
+from ..core.recreate import candidates, improve_steps, init_improve
+from ..parallel.layout import Layout, shard, split_lanes
+
+
+@dataclass(frozen=True)
+class CompiledRecreate:
+    """init(problems, schedules) -> [K] ImproveState;
+    steps(problems, states, keys, first, stop, horizon) -> states after steps first..stop-1 of a
+    pass planned for `horizon` steps (the tolerance cools over it)."""
+
+    init: Callable
+    steps: Callable
+    layout: Layout
+
+
+_EXECUTABLES: dict = {}
+
+
+def _init(problems, schedules, tolerance):
+    return jax.vmap(init_improve, in_axes=(0, 0, None))(problems, schedules, tolerance)
+
+
+def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate):
+    """The step the improver calls, chunk after chunk (tests wrap it in chex.assert_max_traces)."""
+    return jax.vmap(lambda p, s, k: improve_steps(p, s, k, first, stop, horizon, lanes, evaluate))(problems, states, keys)
+
+
+def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, orbits_per_move: int,
+                      layout: Layout) -> tuple[CompiledRecreate, float]:
+    """(the compiled pass for these shapes, compile seconds; 0 when reused). K is already padded
+    to `layout` (parallel/layout.py)."""
+    signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout)
+    if signature in _EXECUTABLES:
+        return _EXECUTABLES[signature], 0.0
+    t0 = time.perf_counter()
+    batch, whole = layout.batch_spec, PartitionSpec()
+    evaluate = split_lanes(partial(candidates, completion=completion, orbits_per_move=orbits_per_move), layout.lane_shards)
+    tolerance = jax.ShapeDtypeStruct((), jnp.float32)
+    lowered = jax.jit(shard(layout, _init, (batch, batch, whole), batch)).lower(problems, schedules, tolerance)
+    init, states = lowered.compile(), lowered.out_info
+    step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate), (batch, batch, batch, whole, whole, whole), batch)
+    scalar = jax.ShapeDtypeStruct((), jnp.int32)
+    steps_exe = jax.jit(step).lower(problems, states, keys, scalar, scalar, scalar).compile()
+    _EXECUTABLES[signature] = CompiledRecreate(init, steps_exe, layout)
+    return _EXECUTABLES[signature], time.perf_counter() - t0

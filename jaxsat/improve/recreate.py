@@ -1,0 +1,132 @@
+"""The batched ruin-and-recreate pass (`improve = "recreate"`): every instance of a bucket in one
+compiled call, B candidate moves per instance and step (`core/recreate.py`), on every device.
+
+The host only cuts the pass into chunks and reads the clock between them (compile excluded, as in
+`engine.Solver.solve_timed`); without a time limit it runs a fixed number of steps, so the same
+seed gives the same schedules, on any number of devices. The best schedule of each instance is
+realised in float64 and re-valued by the checker's formula, and returned only if that value is
+not below the start's (float32 may misjudge a tie or a budget by a rounding; then the start stays).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..check import expected_value
+from ..core.recreate import Schedule
+from ..engine.recreate import compiled_recreate
+from ..engine.solver import instance_key
+from ..instance import Instance
+from ..parallel.layout import choose_layout, pad_rows
+from ..problem import group_by_bucket, pad_instance, stack_problems
+from ..schedule import realize
+
+CHUNK_SECONDS = 0.25  # at most this long between clock readings under a time limit
+
+
+@dataclass
+class RecreateResult:
+    windows: list[list[int]]  # per orbit, the window sequence (feasible order)
+    value: float  # the checker's formula on `windows`
+    start_value: float  # the value it started from
+    steps: int  # steps run (each: `lanes` candidate moves)
+    accepted: int  # moves applied, plateau moves included
+    improved: int  # moves that raised the best value
+    lanes: int
+    seconds: float  # this instance's share of the pass's time, compile excluded
+    compile_seconds: float  # compile time of its bucket (0 when reused)
+    cpu_per_wall: float  # process CPU seconds / wall seconds over its bucket's steps: how busy the cores were
+
+    @property
+    def rollouts(self) -> int:
+        return self.steps * self.lanes
+
+    def details(self) -> dict:
+        return {"name": "recreate", "steps": self.steps, "lanes": self.lanes, "accepted": self.accepted,
+                "improved": self.improved, "start_value": self.start_value}
+
+
+def schedule_arrays(inst: Instance, windows: list[list[int]], shape: tuple[int, int, int]) -> Schedule:
+    """The window sequences of `inst` as a padded `Schedule` of `shape`'s (M, W)."""
+    m, w, _ = shape
+    seq = np.full((m, w), -1, np.int32)
+    length = np.zeros(m, np.int32)
+    for k, orbit_seq in enumerate(windows):
+        seq[k, : len(orbit_seq)] = orbit_seq
+        length[k] = len(orbit_seq)
+    return Schedule(seq=seq, length=length)
+
+
+def recreate_pass(
+    instances: Sequence[Instance],
+    starts: Sequence[list[list[int]]],
+    lanes: int,
+    steps: int,
+    seed: int = 0,
+    time_limit: float | None = None,
+    devices: int = 1,
+    completion: str = "random",
+    tolerance: float = 0.01,
+    orbits_per_move: int = 1,
+    progress=None,
+) -> list[RecreateResult]:
+    """Improve each `starts[i]` (window sequences per orbit). Without `time_limit`: `steps` steps
+    per instance; with it: until the seconds are spent (each bucket its share by instance count),
+    at most `steps` steps."""
+    results: list = [None] * len(instances)
+    groups = group_by_bucket(instances)
+    spent, left = 0.0, len(instances)
+    for bucket, members in groups.items():
+        layout = choose_layout(len(members), devices)
+        rows = pad_rows(members, layout.padded)
+        problems = stack_problems([pad_instance(instances[i], bucket) for i in rows])
+        schedules = jax.tree.map(lambda *x: jnp.asarray(np.stack(x)), *[schedule_arrays(instances[i], starts[i], bucket) for i in rows])
+        keys = jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1) for i in rows])
+        compiled, compile_s = compiled_recreate(problems, schedules, keys, lanes, completion, orbits_per_move, layout)
+        share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
+        t0, cpu0 = time.perf_counter(), time.process_time()
+        states = compiled.init(problems, schedules, jnp.float32(tolerance))
+        # The tolerance cools over the planned steps: `steps`, or under a limit the steps done so
+        # far plus those the remaining time is expected to fit (re-estimated after every chunk).
+        done, chunk, horizon = 0, (steps if share is None else 1), steps
+        while done < steps:
+            stop = min(steps, done + chunk)
+            tc = time.perf_counter()
+            states = jax.block_until_ready(compiled.steps(problems, states, keys, jnp.int32(done), jnp.int32(stop), jnp.int32(horizon)))
+            now = time.perf_counter()
+            per_step = (now - tc) / (stop - done)
+            done = stop
+            if progress is not None:
+                progress(stage="recreate", steps=done, best=float(np.mean(np.asarray(states.best_value)[: len(members)])),
+                         elapsed=spent + now - t0)
+            if share is not None:
+                remaining = t0 + share - now
+                if remaining <= 0:
+                    break
+                horizon = int(min(steps, done + remaining / max(per_step, 1e-9)))
+                chunk = int(max(1, min(CHUNK_SECONDS, remaining) / max(per_step, 1e-9)))
+        seconds = time.perf_counter() - t0
+        busy = (time.process_time() - cpu0) / max(seconds, 1e-9)
+        spent += seconds
+        left -= len(members)
+        host = jax.tree.map(np.asarray, states)
+        for row, i in enumerate(members):
+            results[i] = _finish(instances[i], starts[i], host, row, done, lanes, seconds / len(members), compile_s, busy)
+    return results
+
+
+def _finish(inst: Instance, start: list[list[int]], host, row: int, steps: int, lanes: int, seconds: float, compile_s: float,
+            busy: float):
+    seq, length = host.best.seq[row], host.best.length[row]
+    windows = realize(inst, [[int(j) for j in seq[k, : length[k]]] for k in range(inst.num_orbits)]).windows
+    value, start_value = expected_value(inst, windows), expected_value(inst, start)
+    if value < start_value:
+        windows, value = [list(s) for s in start], start_value
+    return RecreateResult(windows, value, start_value, steps, int(host.accepted[row]), int(host.improved[row]), lanes, seconds,
+                          compile_s, busy)

@@ -1,0 +1,119 @@
+"""How busy the cores are and how fast the recreate pass runs, on 1 and 2 devices (docs/BENCHMARKS.md).
+
+    .venv/bin/python scripts/bench_recreate.py --set 9-60 21-120 --out results/recreate-speed.jsonl
+
+For each set and batch size (1 instance, 10 instances): the recreate pass from greedy schedules
+for a fixed number of steps, once per device count, each in a fresh process (JAX fixes its device
+count at start-up). Reports candidate moves evaluated per second (steps x lanes x instances over
+the pass's wall time, compile excluded), the ratio 2 devices / 1 device, and the process CPU time
+over wall time during the pass. Then one whole `jaxsat solve --time-limit 30` process per set: its
+CPU time (user + system of the child) over its wall time, start-up and compile included.
+Medians over --repeats runs; every number of one table comes from the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from jaxsat.provenance import runtime_info  # noqa: E402
+
+PASS = """
+import json, sys, time
+import jax
+jax.config.update("jax_num_cpu_devices", {devices})
+sys.path.insert(0, {root!r})
+from scripts.bench_time_limit import instances_of
+from jaxsat.baselines.greedy import greedy_until
+from jaxsat.improve.recreate import recreate_pass
+from jaxsat.settings import Settings
+s = Settings()
+insts = instances_of({name!r}, {count})
+starts = [greedy_until(i, None)[0] for i in insts]
+recreate_pass(insts, starts, s.recreate_lanes, 2, devices={devices}, orbits_per_move=s.recreate_orbits)  # compile
+rows = []
+for _ in range({repeats}):
+    t0 = time.perf_counter()
+    r = recreate_pass(insts, starts, s.recreate_lanes, {steps}, devices={devices}, tolerance=s.recreate_tolerance,
+                      orbits_per_move=s.recreate_orbits)
+    wall = time.perf_counter() - t0
+    seconds = r[0].seconds * len(insts)
+    rows.append({{"moves_per_s": {steps} * s.recreate_lanes * len(insts) / seconds, "cpu_per_wall": r[0].cpu_per_wall,
+                 "pass_seconds": seconds, "call_seconds": wall}})
+print(json.dumps(rows))
+"""
+
+
+def run_pass(name: str, count: int, devices: int, steps: int, repeats: int) -> list[dict]:
+    code = textwrap.dedent(PASS.format(devices=devices, root=str(ROOT), name=name, count=count, steps=steps, repeats=repeats))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    if p.returncode != 0:
+        raise SystemExit(p.stderr[-3000:])
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def whole_solve(name: str, seconds: float) -> dict:
+    """CPU / wall of one `jaxsat solve --time-limit` process on one instance of `name`."""
+    from jaxsat.instance import instance_to_json
+    from scripts.bench_time_limit import instances_of
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{name}.json"
+        path.write_text(json.dumps(instance_to_json(instances_of(name, 1)[0])))
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run([str(ROOT / ".venv" / "bin" / "jaxsat"), "solve", str(path), "--time-limit", str(seconds),
+                        "--out", str(Path(tmp) / "out")], check=True, capture_output=True)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"wall_seconds": wall, "cpu_seconds": cpu, "cpu_per_wall": cpu / wall}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--set", nargs="+", default=["9-60", "21-120"], dest="sets")
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--solve-seconds", type=float, default=30.0)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    print("| set | instances | moves/s, 1 device | moves/s, 2 devices | ratio | CPU/wall, 1 device | CPU/wall, 2 devices |")
+    print("|---|---|---|---|---|---|---|")
+    for name in args.sets:
+        for count in (1, 10):
+            runs = {d: run_pass(name, count, d, args.steps, args.repeats) for d in (1, 2)}
+            med = {d: {k: float(np.median([r[k] for r in rows])) for k in rows[0]} for d, rows in runs.items()}
+            ratio = med[2]["moves_per_s"] / med[1]["moves_per_s"]
+            row = {"set": name, "instances": count, "steps": args.steps, "repeats": args.repeats, "one_device": med[1],
+                   "two_devices": med[2], "ratio": ratio, **runtime_info()}
+            with open(args.out, "a") as f:
+                f.write(json.dumps(row) + "\n")
+            print(f"| {name} | {count} | {med[1]['moves_per_s']:,.0f} | {med[2]['moves_per_s']:,.0f} | {ratio:.2f} | "
+                  f"{med[1]['cpu_per_wall']:.2f} | {med[2]['cpu_per_wall']:.2f} |", flush=True)
+    print()
+    print(f"| set | whole `jaxsat solve --time-limit {args.solve_seconds:g}` process: wall s | CPU s | CPU/wall |")
+    print("|---|---|---|---|")
+    for name in args.sets:
+        w = whole_solve(name, args.solve_seconds)
+        with open(args.out, "a") as f:
+            f.write(json.dumps({"set": name, "whole_solve": w, "time_limit": args.solve_seconds, **runtime_info()}) + "\n")
+        print(f"| {name} | {w['wall_seconds']:.1f} | {w['cpu_seconds']:.1f} | {w['cpu_per_wall']:.2f} |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,177 @@
+"""The batched ruin-and-recreate pass (core/recreate.py, engine/recreate.py, improve/recreate.py):
+the move against a plain reference, every candidate against the float64 checker, the pass against
+brute force, its start and itself (chunks, compiles, devices in tests/test_parallel.py)."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jaxsat.check import check_schedule, expected_value
+from jaxsat.core import recreate as rc
+from jaxsat.core.rollout import action_scores, rollout_seed
+from jaxsat.engine import recreate as engine_recreate
+from jaxsat.improve.recreate import recreate_pass, schedule_arrays
+from jaxsat.parallel.layout import choose_layout
+from jaxsat.problem import pad_instance, stack_problems
+from jaxsat.schedule import checked_document, realize, realize_orbit
+
+from reference import brute_force_optimum, plain_greedy_windows, plain_recreate, random_tiny_instance
+
+SHAPE = (8, 8, 8)  # every tiny instance padded alike: one compile for the whole file
+
+
+@pytest.fixture(scope="module")
+def cases():
+    """(instance, a feasible start: the plain greedy's windows) for 40 tiny instances, fixed and agile."""
+    rng = np.random.default_rng(20261216)
+    out = []
+    for i in range(40):
+        inst = random_tiny_instance(rng, f"rc-{i:02d}", agile=i % 2 == 0)
+        out.append((inst, plain_greedy_windows(inst)))
+    return out
+
+
+def _arrays(inst, windows):
+    problem = jax.tree.map(jnp.asarray, pad_instance(inst, SHAPE))
+    schedule = jax.tree.map(jnp.asarray, schedule_arrays(inst, windows, SHAPE))
+    return problem, schedule
+
+
+_timeline = jax.jit(rc.timeline)
+_candidates = {(c, d): jax.jit(lambda p, s, line, keys, c=c, d=d: rc.candidates(p, s, line, keys, c, d))
+               for c in rc.COMPLETIONS for d in (1, 2)}
+
+
+def test_timeline_is_the_float64_replay(cases):
+    for inst, windows in cases:
+        problem, schedule = _arrays(inst, windows)
+        line = jax.tree.map(np.asarray, _timeline(problem, schedule))
+        report = check_schedule(inst, checked_document(inst, realize(inst, windows), {})[0])
+        for k, (orbit, seq) in enumerate(zip(inst.orbits, windows)):
+            kept = realize_orbit(orbit, seq)[0]
+            assert len(kept) == len(seq)
+            np.testing.assert_allclose(line.begin[k, : len(seq)], [s - orbit.origin for _, s in kept], atol=1e-4)
+            assert line.memory[k, len(seq)] == pytest.approx(report.memory_used[k], abs=1e-4)
+            assert line.energy[k, len(seq)] == pytest.approx(report.energy_used[k], abs=1e-4)
+        assert float(rc.schedule_value(problem, line)) == pytest.approx(expected_value(inst, windows), rel=1e-5)
+
+
+def _lanes(inst, windows, completion, lanes=16, seed=0, orbits_per_move=1):
+    problem, schedule = _arrays(inst, windows)
+    keys = jax.random.split(jax.random.PRNGKey(seed), lanes)
+    found = jax.tree.map(np.asarray, _candidates[completion, orbits_per_move](problem, schedule, _timeline(problem, schedule), keys))
+    return problem, schedule, keys, found
+
+
+@pytest.mark.parametrize("completion", rc.COMPLETIONS)
+def test_each_move_equals_the_plain_reference(cases, completion):
+    w = SHAPE[1]
+    compared = 0
+    for case, (inst, windows) in enumerate(cases):
+        problem, _, keys, found = _lanes(inst, windows, completion, seed=case)
+        padded = jax.tree.map(np.asarray, pad_instance(inst, SHAPE))
+        seq = [list(s) for s in windows] + [[] for _ in range(SHAPE[0] - inst.num_orbits)]
+        for lane, key in enumerate(keys):
+            k_roll = jax.random.split(key, 3)[1]  # candidates' key layout for one orbit per move
+            seed = rollout_seed(k_roll)
+            scores = np.asarray(action_scores(seed, jnp.arange(w + 1), w + 1))
+            move = found.move
+            k, cut, resume = int(move.orbit[lane, 0]), int(move.cut[lane, 0]), int(move.resume[lane, 0])
+            assert 0 <= k < inst.num_orbits and 0 <= cut <= resume <= len(seq[k])
+            want = plain_recreate(padded, seq, k, cut, resume, scores, completion == "greedy")
+            count = int(found.count[lane, 0])
+            assert found.segment[lane, 0, :count].tolist() == want, (inst.name, lane, k, cut, resume)
+            assert (found.segment[lane, 0, count:] == -1).all()
+            compared += 1
+    assert compared == 16 * len(cases)
+
+
+@pytest.mark.parametrize("orbits_per_move", [1, 2])
+def test_every_candidate_is_feasible_and_valued_as_the_checker_does(cases, orbits_per_move):
+    moved = 0
+    for case, (inst, windows) in enumerate(cases):
+        problem, schedule, _, found = _lanes(inst, windows, "random", lanes=32, seed=100 + case, orbits_per_move=orbits_per_move)
+        if orbits_per_move == 2:
+            orbits = found.move.orbit
+            assert ((orbits[:, 0] != orbits[:, 1]) == (inst.num_orbits > 1)).all()
+            assert (found.active[:, 1] == (inst.num_orbits > 1)).all()
+        for lane in range(32):
+            pick = jax.tree.map(lambda x, lane=lane: jnp.asarray(x[lane]), found)
+            new = rc.apply(schedule, pick)
+            seq, length = np.asarray(new.seq), np.asarray(new.length)
+            assert (seq[inst.num_orbits:] == -1).all()
+            proposed = [seq[k, : length[k]].tolist() for k in range(inst.num_orbits)]
+            plan = realize(inst, proposed)
+            assert plan.repaired == 0, (inst.name, lane, proposed)  # float64 keeps every observation
+            assert check_schedule(inst, checked_document(inst, plan, {})[0]).feasible
+            assert float(pick.value) == pytest.approx(expected_value(inst, proposed), rel=1e-5, abs=1e-5)
+            moved += proposed != windows
+    assert moved > 100  # the moves do change schedules
+
+
+@pytest.fixture(scope="module")
+def optima(cases):
+    return np.array([brute_force_optimum(inst) for inst, _ in cases])
+
+
+def test_pass_from_empty_reaches_the_brute_force_optimum(cases, optima):
+    instances = [inst for inst, _ in cases]
+    empty = [[[] for _ in inst.orbits] for inst in instances]
+    results = recreate_pass(instances, empty, lanes=32, steps=200, seed=0)
+    values = np.array([r.value for r in results])
+    assert all(r.start_value == 0.0 for r in results)
+    assert (values <= optima + 1e-9).all()
+    # Measured: every one of the 40 at this budget (seed 0).
+    assert np.sum(np.isclose(values, optima, rtol=1e-9)) >= 38
+    assert values.sum() >= 0.995 * optima.sum()
+    for inst, r in zip(instances, results):
+        assert expected_value(inst, r.windows) == r.value
+        assert realize(inst, r.windows).repaired == 0
+
+
+def test_pass_never_returns_less_than_its_start(cases):
+    instances = [inst for inst, _ in cases]
+    starts = [w for _, w in cases]
+    results = recreate_pass(instances, starts, lanes=8, steps=5, seed=1, tolerance=0.5)
+    for inst, start, r in zip(instances, starts, results):
+        assert r.value >= expected_value(inst, start)
+        assert r.value == expected_value(inst, r.windows)
+
+
+def test_chunks_equal_one_run_and_the_step_compiles_once(cases, monkeypatch):
+    """One trace of the step per signature, whatever the chunking, the budget or the time limit;
+    a run cut into chunks equals one run; another shape traces again (the guard is live)."""
+    engine_recreate._EXECUTABLES.clear()
+    chex.clear_trace_counter()
+    monkeypatch.setattr(engine_recreate, "_steps", chex.assert_max_traces(engine_recreate._steps, n=1))
+    instances = [inst for inst, _ in cases[:4]]
+    starts = [w for _, w in cases[:4]]
+    problems = stack_problems([pad_instance(i, SHAPE) for i in instances])
+    schedules = jax.tree.map(lambda *x: jnp.asarray(np.stack(x)), *[schedule_arrays(i, w, SHAPE) for i, w in cases[:4]])
+    keys = jnp.stack([jax.random.PRNGKey(i) for i in range(4)])
+    compiled, _ = engine_recreate.compiled_recreate(problems, schedules, keys, 16, "random", 1, choose_layout(4, 1))
+    start = compiled.init(problems, schedules, jnp.float32(0.01))
+    whole = compiled.steps(problems, start, keys, jnp.int32(0), jnp.int32(12), jnp.int32(12))
+    half = compiled.steps(problems, start, keys, jnp.int32(0), jnp.int32(5), jnp.int32(12))
+    half = compiled.steps(problems, half, keys, jnp.int32(5), jnp.int32(12), jnp.int32(12))
+    chex.assert_trees_all_equal(whole, half)
+    assert (np.asarray(whole.best_value) >= np.asarray(start.value)).all()
+    recreate_pass(instances, starts, lanes=16, steps=7, seed=2)
+    recreate_pass(instances[::-1], starts[::-1], lanes=16, steps=1000, seed=3, time_limit=0.3)
+    with pytest.raises(AssertionError, match="traced > 1"):
+        recreate_pass(instances[:1], starts[:1], lanes=16, steps=2)  # one instance: another batch shape
+    engine_recreate._EXECUTABLES.clear()
+
+
+def test_same_seed_same_schedules_and_the_seed_matters(cases):
+    instances = [inst for inst, _ in cases[:12]]
+    empty = [[[] for _ in inst.orbits] for inst in instances]
+    a = recreate_pass(instances, empty, lanes=4, steps=6, seed=5)
+    b = recreate_pass(instances, empty, lanes=4, steps=6, seed=5)
+    c = recreate_pass(instances, empty, lanes=4, steps=6, seed=6)
+    assert [r.windows for r in a] == [r.windows for r in b]
+    assert [r.windows for r in a] != [r.windows for r in c]
+    # An instance alone gets what it gets in the batch (keys by name, not by position).
+    alone = recreate_pass(instances[3:4], empty[3:4], lanes=4, steps=6, seed=5)
+    assert alone[0].windows == a[3].windows

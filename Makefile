@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: solve test test-all lint bench-bound bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
+.PHONY: solve test test-all lint bench-bound bench-recreate bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -52,6 +52,11 @@ bench-c-bar: $(STAMP)
 	mkdir -p results && $(BIN)/python scripts/bench_c_bar.py --cases 9-10 9-30 --out results/c-bar.jsonl | tee results/c-bar.md
 	$(BIN)/python scripts/bench_c_bar.py --cases 21-200 15-500 --devices 2 --batch 512 2048 --policies uniform density \
 		--out results/c-bar.jsonl | tee -a results/c-bar.md
+
+## The recreate pass against the orbit ascent it replaced (docs/RESULTS.md "Recreate"), then its speed and CPU use on
+## 1 and 2 devices (docs/BENCHMARKS.md §8): about 70 min on 2 cores.
+bench-recreate: $(STAMP)
+	mkdir -p results && scripts/bench-recreate.sh results/recreate
 
 ## The bound's gap on 9-40..9-60 and generated 21-120, 42-120, 15-300 at 10 s per instance (docs/RESULTS.md "Upper bounds"): about 15 min.
 bench-bound: $(STAMP)

@@ -55,7 +55,7 @@ def estimate(instances: Sequence[Instance], settings: Settings) -> tuple[int, st
         main = search_bytes(shape, len(members), settings.simulations, settings.batch_rollouts)
         worst = max(worst, (main, f"the main search of {len(members)} instance(s) in bucket {shape}"))
         if settings.improve == "recreate":
-            need = recreate_bytes(shape, len(members), settings.recreate_lanes, settings.recreate_orbits)
+            need = recreate_bytes(shape, len(members) * settings.recreate_chains, settings.recreate_lanes, settings.recreate_orbits)
             worst = max(worst, (need, f"the recreate pass of {len(members)} instance(s) in bucket {shape}"))
         if settings.improve == "orbits":
             orbits = sum(instances[i].num_orbits for i in members)

@@ -23,6 +23,7 @@ import time
 from collections.abc import Sequence
 
 from .baselines.greedy import greedy_until
+from .bound import lagrangian_bounds
 from .engine import Solver, SolveResult
 from .improve import orbit_ascent, recreate_pass
 from .instance import Instance
@@ -33,13 +34,23 @@ from .settings import Settings
 # The greedy warm start may use at most this share of a time limit; where it needs more (15-300,
 # 15-500: minutes per instance) it stops early and its partial, feasible schedule is the candidate.
 WARM_START_SHARE = 0.3
+# With a time limit, the upper bound (bound/lagrange.py) gets this share of it, after the search.
+BOUND_SHARE = 0.1
 # The `winner` a schedule names when the improvement pass raised it (summary.csv's column).
 WINNER = {"recreate": "recreate", "orbits": "ascent"}
 
 
 def solve_instances(instances: Sequence[Instance], settings: Settings, progress=None) -> list[SolveResult]:
-    """Checked results in input order."""
+    """Checked results in input order, each with its upper bound and gap (`bound_iterations` > 0;
+    under a time limit the bound's share, BOUND_SHARE of it, comes out of the search's time)."""
     limit = settings.time_limit
+    reserve = BOUND_SHARE * limit if limit is not None and settings.bound_iterations > 0 else None
+    results = _search(instances, settings, None if limit is None else limit - (reserve or 0.0), progress)
+    return _with_bounds(results, settings, reserve) if settings.bound_iterations > 0 else results
+
+
+def _search(instances: Sequence[Instance], settings: Settings, limit: float | None, progress) -> list[SolveResult]:
+    """The stages of the module doc under `limit` seconds."""
     devices = resolve_devices(settings.devices)
     solver = Solver(settings.search_config(), seed=settings.seed, devices=devices)
     warm = settings.warm_start == "greedy"
@@ -80,7 +91,7 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     for i, (inst, r) in enumerate(zip(instances, searched)):
         windows, winner = starts[i], origins[i]
         seconds = r.seconds + greedy_seconds / len(instances)
-        details = {**r.info.details, "search_time_limit": r.info.details["time_limit"], "time_limit": limit}
+        details = {**r.info.details, "search_time_limit": r.info.details["time_limit"], "time_limit": settings.time_limit}
         if warm:
             details["warm_start"] = {"name": "greedy", "value": greedy_values[i], "complete": complete[i]}
         details["search_value"] = r.report.value
@@ -112,7 +123,23 @@ def _improve(instances, starts, settings: Settings, devices: int, time_limit: fl
         steps = settings.recreate_steps if time_limit is None else 2**31 - 1  # with a limit: until the time is spent
         return recreate_pass(instances, starts, settings.recreate_lanes, steps, settings.seed,
                              time_limit, devices, settings.recreate_completion, settings.recreate_tolerance,
-                             settings.recreate_orbits, progress)
+                             settings.recreate_orbits, settings.recreate_chains, progress)
     return orbit_ascent(instances, starts, settings.improve_config(), seed=settings.seed, devices=devices,
                         max_sweeps=settings.improve_sweeps if time_limit is None else 1_000_000, time_limit=time_limit,
                         progress=progress)
+
+
+def _with_bounds(results: list[SolveResult], settings: Settings, time_limit: float | None) -> list[SolveResult]:
+    """Each result with the Lagrangian upper bound of its instance and the gap 1 - value / bound in
+    its solver block ("bound"), all instances in one batched call, started from the final
+    schedules' marginal values and aimed at their values; `time_limit` caps its seconds."""
+    windows = [[[o["window"] for o in seq] for seq in r.document["orbits"]] for r in results]
+    bounds = lagrangian_bounds([r.instance for r in results], [r.report.value for r in results], settings.bound_iterations,
+                               chunk=10 if time_limit is not None else 50, time_limit=time_limit, starts=windows)
+    out = []
+    for r, b in zip(results, bounds):
+        gap = 1.0 - r.report.value / b.bound if b.bound > 0 else 0.0
+        block = {"method": "lagrange", "value": b.bound, "gap": gap, "iterations": b.iterations}
+        info = r.info.replace(details={**r.info.details, "bound": block}, times={**r.info.times, "bound_seconds": b.seconds})
+        out.append(dataclasses.replace(r, document={**r.document, "solver": info.as_dict()}, info=info))
+    return out

@@ -88,7 +88,10 @@ class Settings:
     search_share: float = _setting(0.1, Rule(float, minimum=0, maximum=1, help=(
         "share of --time-limit the main tree search gets when an improvement pass follows (0: one simulation, "
         "so the greedy schedule starts the pass)")))
-    recreate_lanes: int = _setting(256, Rule(int, minimum=1, help="candidate moves per instance and step in the recreate pass (one batch)"))
+    recreate_lanes: int = _setting(128, Rule(int, minimum=1, help="candidate moves per chain and step in the recreate pass (one batch)"))
+    recreate_chains: int = _setting(2, Rule(int, minimum=1, help=(
+        "independent recreate chains per instance (the best is kept); with several devices and one instance, "
+        "chains keep every device busy without a collective per step")))
     recreate_steps: int = _setting(2000, Rule(int, minimum=0, help="recreate steps per instance without --time-limit (with it: the most)"))
     recreate_completion: str = _setting("random", Rule(str, COMPLETIONS, help=(
         "random (default): each gap refilled by a randomised density completion; greedy: its deterministic counterpart")))
@@ -101,6 +104,9 @@ class Settings:
     # 1: each one-orbit search is the best of its improve_batch_rollouts rollouts. Measured better
     # than 512 on all six shapes tried at 10 s per instance (docs/RESULTS.md, ablation): cheap
     # responses leave the ascent more sweeps and restarts.
+    bound_iterations: int = _setting(300, Rule(int, minimum=0, help=(
+        "price iterations of the Lagrangian upper bound written with every schedule (its gap 1 - value / bound); "
+        "0: no bound. With --time-limit the bound gets 10 %% of it")))
     improve_simulations: int = _setting(1, Rule(int, minimum=1, help="simulations of each one-orbit search in the ascent (its tree capacity)"))
     improve_batch_rollouts: int = _setting(128, Rule(int, minimum=1, help="rollouts per expansion in the one-orbit searches"))
     improve_sweeps: int = _setting(8, Rule(int, minimum=0, help="most ascent sweeps without --time-limit (with it: until the time is spent)"))

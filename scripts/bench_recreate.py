@@ -39,32 +39,34 @@ from scripts.bench_time_limit import instances_of
 from jaxsat.baselines.greedy import greedy_until
 from jaxsat.improve.recreate import recreate_pass
 from jaxsat.settings import Settings
-s = Settings()
+s = Settings(recreate_lanes={lanes}, recreate_chains={chains})
 insts = instances_of({name!r}, {count})
 starts = [greedy_until(i, None)[0] for i in insts]
-recreate_pass(insts, starts, s.recreate_lanes, 2, devices={devices}, orbits_per_move=s.recreate_orbits)  # compile
+recreate_pass(insts, starts, s.recreate_lanes, 2, devices={devices}, orbits_per_move=s.recreate_orbits,
+              chains=s.recreate_chains)  # compile
 rows = []
 for _ in range({repeats}):
     t0 = time.perf_counter()
     r = recreate_pass(insts, starts, s.recreate_lanes, {steps}, devices={devices}, tolerance=s.recreate_tolerance,
-                      orbits_per_move=s.recreate_orbits)
+                      orbits_per_move=s.recreate_orbits, chains=s.recreate_chains)
     wall = time.perf_counter() - t0
     seconds = r[0].seconds * len(insts)
-    rows.append({{"moves_per_s": {steps} * s.recreate_lanes * len(insts) / seconds, "cpu_per_wall": r[0].cpu_per_wall,
+    rows.append({{"moves_per_s": {steps} * s.recreate_lanes * s.recreate_chains * len(insts) / seconds, "cpu_per_wall": r[0].cpu_per_wall,
                  "pass_seconds": seconds, "call_seconds": wall}})
 print(json.dumps(rows))
 """
 
 
-def run_pass(name: str, count: int, devices: int, steps: int, repeats: int) -> list[dict]:
-    code = textwrap.dedent(PASS.format(devices=devices, root=str(ROOT), name=name, count=count, steps=steps, repeats=repeats))
+def run_pass(name: str, count: int, devices: int, steps: int, repeats: int, lanes: int, chains: int) -> list[dict]:
+    code = textwrap.dedent(PASS.format(devices=devices, root=str(ROOT), name=name, count=count, steps=steps, repeats=repeats,
+                                       lanes=lanes, chains=chains))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     if p.returncode != 0:
         raise SystemExit(p.stderr[-3000:])
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def whole_solve(name: str, seconds: float) -> dict:
+def whole_solve(name: str, seconds: float, flags: list[str]) -> dict:
     """CPU / wall of one `jaxsat solve --time-limit` process on one instance of `name`."""
     from jaxsat.instance import instance_to_json
     from scripts.bench_time_limit import instances_of
@@ -75,7 +77,7 @@ def whole_solve(name: str, seconds: float) -> dict:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run([str(ROOT / ".venv" / "bin" / "jaxsat"), "solve", str(path), "--time-limit", str(seconds),
-                        "--out", str(Path(tmp) / "out")], check=True, capture_output=True)
+                        "--out", str(Path(tmp) / "out"), *flags], check=True, capture_output=True)
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -88,29 +90,41 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--solve-seconds", type=float, default=30.0)
+    ap.add_argument("--lanes", type=int, default=None, help="recreate_lanes (default: the default setting's)")
+    ap.add_argument("--chains", type=int, default=None, help="recreate_chains (default: the default setting's)")
+    ap.add_argument("--no-solve", action="store_true", help="skip the whole-process solves")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     args.out.parent.mkdir(parents=True, exist_ok=True)
+    from jaxsat.settings import Settings
+
+    lanes = args.lanes or Settings().recreate_lanes
+    chains = args.chains or Settings().recreate_chains
+    print(f"recreate_lanes = {lanes}, recreate_chains = {chains}")
     print("| set | instances | moves/s, 1 device | moves/s, 2 devices | ratio | CPU/wall, 1 device | CPU/wall, 2 devices |")
     print("|---|---|---|---|---|---|---|")
     for name in args.sets:
         for count in (1, 10):
-            runs = {d: run_pass(name, count, d, args.steps, args.repeats) for d in (1, 2)}
+            runs = {d: run_pass(name, count, d, args.steps, args.repeats, lanes, chains) for d in (1, 2)}
             med = {d: {k: float(np.median([r[k] for r in rows])) for k in rows[0]} for d, rows in runs.items()}
             ratio = med[2]["moves_per_s"] / med[1]["moves_per_s"]
-            row = {"set": name, "instances": count, "steps": args.steps, "repeats": args.repeats, "one_device": med[1],
+            row = {"set": name, "instances": count, "steps": args.steps, "repeats": args.repeats, "lanes": lanes, "chains": chains,
+                   "one_device": med[1],
                    "two_devices": med[2], "ratio": ratio, **runtime_info()}
             with open(args.out, "a") as f:
                 f.write(json.dumps(row) + "\n")
             print(f"| {name} | {count} | {med[1]['moves_per_s']:,.0f} | {med[2]['moves_per_s']:,.0f} | {ratio:.2f} | "
                   f"{med[1]['cpu_per_wall']:.2f} | {med[2]['cpu_per_wall']:.2f} |", flush=True)
+    if args.no_solve:
+        return 0
     print()
     print(f"| set | whole `jaxsat solve --time-limit {args.solve_seconds:g}` process: wall s | CPU s | CPU/wall |")
     print("|---|---|---|---|")
     for name in args.sets:
-        w = whole_solve(name, args.solve_seconds)
+        w = whole_solve(name, args.solve_seconds, ["--recreate-lanes", str(lanes), "--recreate-chains", str(chains)])
         with open(args.out, "a") as f:
-            f.write(json.dumps({"set": name, "whole_solve": w, "time_limit": args.solve_seconds, **runtime_info()}) + "\n")
+            f.write(json.dumps({"set": name, "whole_solve": w, "time_limit": args.solve_seconds, "lanes": lanes, "chains": chains,
+                                **runtime_info()}) + "\n")
         print(f"| {name} | {w['wall_seconds']:.1f} | {w['cpu_seconds']:.1f} | {w['cpu_per_wall']:.2f} |", flush=True)
     return 0
 

@@ -54,6 +54,8 @@ ABLATION = {
     "tolerance-0.02": {"recreate_tolerance": 0.02},
     "lanes-128": {"recreate_lanes": 128},
     "lanes-512": {"recreate_lanes": 512},
+    "chains-2": {"recreate_chains": 2, "recreate_lanes": 128},  # the same moves per step in two chains
+    "one-chain": {"recreate_chains": 1, "recreate_lanes": 256},
     "two-orbit-moves": {"recreate_orbits": 2},
     "lanes-2048": {"recreate_lanes": 2048},
 }
@@ -121,6 +123,9 @@ def main() -> int:
                     "vs_optimum_worst": float(min(opt)) if opt else None, "vs_optimum_mean": float(np.mean(opt)) if opt else None,
                     "optima": len(opt), "settings": settings.as_dict(), **runtime_info(),
                     "values": {inst.name: float(v) for inst, v in zip(instances, values)},
+                    # The Lagrangian bound written with each schedule (None with bound_iterations = 0).
+                    "mean_gap_pct": (float(np.mean([100 * r.info.details["bound"]["gap"] for r in results]))
+                                     if all("bound" in r.info.details for r in results) else None),
                 }
                 with open(args.out, "a") as f:
                     f.write(json.dumps(row) + "\n")

@@ -121,3 +121,37 @@ def test_zero_length_windows_at_one_instant_keep_the_bound_valid():
     optimum = brute_force_optimum(inst)
     assert optimum == pytest.approx(5.0)  # all four: sum w p
     assert lagrangian_bounds([inst], iterations=50)[0].bound >= optimum - 1e-9
+
+
+def test_solve_writes_the_bound_and_a_gap_that_equals_the_files(tmp_path, capsys):
+    """Every schedule solve writes carries the bound (never below its value) and the gap; summary.csv
+    and the printed table hold the same numbers, recomputed here from the schedule files; with
+    --normalize the bound is on the value's scale; --bound-iterations 0 writes none."""
+    import csv
+    import json
+
+    files = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[:3]
+    budget = ["--simulations", "16", "--batch-rollouts", "32", "--recreate-lanes", "16", "--recreate-steps", "20",
+              "--bound-iterations", "40", "--devices", "1", "--quiet"]
+    for normalize in ([], ["--normalize"]):
+        out = tmp_path / f"out{len(normalize)}"
+        assert main(["solve", *map(str, files), "--out", str(out), *budget, *normalize]) == 0
+        printed = capsys.readouterr().out
+        rows = list(csv.DictReader(open(out / "summary.csv")))
+        assert len(rows) == 3
+        for row in rows:
+            doc = json.loads((out / f"{row['instance']}.schedule.json").read_text())
+            bound = doc["solver"]["bound"]
+            assert bound["method"] == "lagrange" and bound["iterations"] == 40
+            assert bound["value"] >= doc["expected_value"] - 1e-9
+            assert bound["gap"] == pytest.approx(1 - doc["expected_value"] / bound["value"], abs=1e-12)
+            assert float(row["gap"]) == pytest.approx(1 - float(row["value"]) / float(row["bound"]), abs=2e-6)
+            total = sum(load_instance(ROOT / "data" / "sets" / "9-10" / f"{row['instance']}.json").profit)
+            scale = 1 / total if normalize else 1.0
+            assert float(row["bound"]) == pytest.approx(bound["value"] * scale, abs=1e-6)
+            assert row["bound"] in printed and row["gap"] in printed
+            assert doc["solver"]["times"]["bound_seconds"] > 0
+    out = tmp_path / "none"
+    assert main(["solve", str(files[0]), "--out", str(out), *budget[:-5], "--bound-iterations", "0", "--devices", "1", "--quiet"]) == 0
+    assert "bound" not in json.loads((out / f"{load_instance(files[0]).name}.schedule.json").read_text())["solver"]
+    assert next(csv.DictReader(open(out / "summary.csv")))["gap"] == ""

@@ -100,7 +100,7 @@ def test_pipeline_never_below_its_stages(nine_orbit, tiny_instances, improve):
         if improve == "orbits":  # the ascent both searched dense orbits and answered sparse ones exactly
             assert block["simulations"] > 0 and block["exact_orbits"] < r.instance.num_orbits
         else:  # every step ran, and some moves raised the value
-            assert block["steps"] == 60 and block["lanes"] == 32 and block["improved"] > 0
+            assert block["steps"] == 60 and block["lanes"] == 32 * FAST.recreate_chains and block["improved"] > 0
             assert r.winner == "recreate" and r.rollouts >= 60 * 32
         assert r.report.value > r.document["solver"]["warm_start"]["value"]
 

@@ -54,9 +54,9 @@ def test_two_devices_equal_one_schedule_for_schedule():
 
 
 def test_recreate_pass_on_two_devices_equals_one():
-    """The recreate pass in both layouts: 3 instances (split over the devices, one padded copy) and
-    1 instance (its 45 lanes split 23 + 22 and gathered), two orbits per move: the same schedules,
-    values and move counts as on one device at a fixed budget."""
+    """The recreate pass in both layouts: 3 instances (split over the devices, one padded copy), 1
+    instance (its 45 lanes split 23 + 22 and gathered) and 1 instance in 2 chains (one per device):
+    the same schedules, values and move counts as on one device at a fixed budget."""
     out = _python("""
         import jax
         jax.config.update("jax_num_cpu_devices", 2)
@@ -65,16 +65,16 @@ def test_recreate_pass_on_two_devices_equals_one():
         from jaxsat.improve.recreate import recreate_pass
         insts = [generate_instance("9-10", i, 0) for i in range(3)]
         starts = [greedy_until(i, None)[0] for i in insts]
-        for group in (slice(0, 3), slice(0, 1)):
-            one = recreate_pass(insts[group], starts[group], lanes=45, steps=30, seed=4, devices=1, tolerance=0.02)
-            two = recreate_pass(insts[group], starts[group], lanes=45, steps=30, seed=4, devices=2, tolerance=0.02)
+        for group, chains in ((slice(0, 3), 1), (slice(0, 1), 1), (slice(0, 1), 2)):
+            one = recreate_pass(insts[group], starts[group], lanes=45, steps=30, seed=4, devices=1, tolerance=0.02, chains=chains)
+            two = recreate_pass(insts[group], starts[group], lanes=45, steps=30, seed=4, devices=2, tolerance=0.02, chains=chains)
             for a, b in zip(one, two):
                 assert a.windows == b.windows and a.value == b.value, a
                 assert (a.accepted, a.improved, a.steps) == (b.accepted, b.improved, b.steps)
             assert any(a.value > a.start_value for a in one)
             print(len(one), "equal")
     """)
-    assert out.count("equal") == 2
+    assert out.count("equal") == 3
 
 
 def _schedules(folder: Path) -> dict:

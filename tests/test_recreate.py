@@ -137,6 +137,10 @@ def test_pass_never_returns_less_than_its_start(cases):
     for inst, start, r in zip(instances, starts, results):
         assert r.value >= expected_value(inst, start)
         assert r.value == expected_value(inst, r.windows)
+    # Three chains per instance: the best of them, never below one chain with the first chain's keys.
+    three = recreate_pass(instances, starts, lanes=8, steps=5, seed=1, tolerance=0.5, chains=3)
+    assert all(t.value >= r.value for t, r in zip(three, results))
+    assert all(t.lanes == 24 for t in three)
 
 
 def test_chunks_equal_one_run_and_the_step_compiles_once(cases, monkeypatch):

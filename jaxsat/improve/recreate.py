@@ -36,9 +36,9 @@ class RecreateResult:
     value: float  # the checker's formula on `windows`
     start_value: float  # the value it started from
     steps: int  # steps run (each: `lanes` candidate moves)
-    accepted: int  # moves applied, plateau moves included
-    improved: int  # moves that raised the best value
-    lanes: int
+    accepted: int  # moves applied in its best chain, plateau moves included
+    improved: int  # moves that raised that chain's best value
+    lanes: int  # candidate moves per step over all its chains
     seconds: float  # this instance's share of the pass's time, compile excluded
     compile_seconds: float  # compile time of its bucket (0 when reused)
     cpu_per_wall: float  # process CPU seconds / wall seconds over its bucket's steps: how busy the cores were
@@ -74,20 +74,25 @@ def recreate_pass(
     completion: str = "random",
     tolerance: float = 0.01,
     orbits_per_move: int = 1,
+    chains: int = 1,
     progress=None,
 ) -> list[RecreateResult]:
     """Improve each `starts[i]` (window sequences per orbit). Without `time_limit`: `steps` steps
     per instance; with it: until the seconds are spent (each bucket its share by instance count),
-    at most `steps` steps."""
+    at most `steps` steps. Each instance runs `chains` independent chains from its start (own
+    keys; the best is kept): rows of the batch like instances, so one instance keeps several
+    devices busy without a collective per step, and the result is the same on any device count."""
     results: list = [None] * len(instances)
     groups = group_by_bucket(instances)
     spent, left = 0.0, len(instances)
     for bucket, members in groups.items():
-        layout = choose_layout(len(members), devices)
-        rows = pad_rows(members, layout.padded)
-        problems = stack_problems([pad_instance(instances[i], bucket) for i in rows])
-        schedules = jax.tree.map(lambda *x: jnp.asarray(np.stack(x)), *[schedule_arrays(instances[i], starts[i], bucket) for i in rows])
-        keys = jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1) for i in rows])
+        # Row r holds chain r % chains of member r // chains (rows past that are layout padding).
+        layout = choose_layout(len(members) * chains, devices)
+        rows = pad_rows(list(range(len(members) * chains)), layout.padded)
+        owner = [members[r // chains] for r in rows]
+        problems = stack_problems([pad_instance(instances[i], bucket) for i in owner])
+        schedules = jax.tree.map(lambda *x: jnp.asarray(np.stack(x)), *[schedule_arrays(instances[i], starts[i], bucket) for i in owner])
+        keys = jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1 + r % chains) for i, r in zip(owner, rows)])
         compiled, compile_s = compiled_recreate(problems, schedules, keys, lanes, completion, orbits_per_move, layout)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()
@@ -103,8 +108,8 @@ def recreate_pass(
             per_step = (now - tc) / (stop - done)
             done = stop
             if progress is not None:
-                progress(stage="recreate", steps=done, best=float(np.mean(np.asarray(states.best_value)[: len(members)])),
-                         elapsed=spent + now - t0)
+                best = np.asarray(states.best_value)[: len(members) * chains].reshape(len(members), chains).max(axis=1)
+                progress(stage="recreate", steps=done, best=float(best.mean()), elapsed=spent + now - t0)
             if share is not None:
                 remaining = t0 + share - now
                 if remaining <= 0:
@@ -116,8 +121,9 @@ def recreate_pass(
         spent += seconds
         left -= len(members)
         host = jax.tree.map(np.asarray, states)
-        for row, i in enumerate(members):
-            results[i] = _finish(instances[i], starts[i], host, row, done, lanes, seconds / len(members), compile_s, busy)
+        for m, i in enumerate(members):
+            chain = m * chains + int(np.argmax(host.best_value[m * chains: (m + 1) * chains]))  # the first of equals
+            results[i] = _finish(instances[i], starts[i], host, chain, done, lanes * chains, seconds / len(members), compile_s, busy)
     return results
 
 

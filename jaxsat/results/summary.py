@@ -12,7 +12,7 @@ from pathlib import Path
 from ..errors import InputError
 from .files import csv_text, write_atomic
 
-SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "simulations", "seconds", "feasible", "winner")
+SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "simulations", "seconds", "feasible", "winner", "bound", "gap")
 _REQUIRED_COLUMNS = ("instance", "variant", "value", "rollouts", "seconds", "feasible", "winner")  # older files lack simulations
 
 
@@ -75,6 +75,8 @@ def folder_summary_rows(out: Path) -> list[dict]:
         try:
             doc = json.loads(path.read_text(encoding="utf-8"))
             solver = doc["solver"]
+            bound = solver.get("bound")
+            scale = float(doc["normalized_value"]) / float(doc["expected_value"]) if "normalized_value" in doc and doc["expected_value"] else 1.0
             rows.append(
                 {
                     "instance": doc["instance"],
@@ -85,6 +87,9 @@ def folder_summary_rows(out: Path) -> list[dict]:
                     "seconds": f"{float(solver['times'].get('seconds', solver['times'].get('search_seconds', 0.0))):.4f}",
                     "feasible": True,  # only checked schedules are written
                     "winner": solver.get("winner", solver.get("name")),
+                    # The upper bound (on the value's scale: normalized with it) and 1 - value / bound.
+                    "bound": f"{float(bound['value']) * scale:.6f}" if bound else "",
+                    "gap": f"{float(bound['gap']):.6f}" if bound else "",
                 }
             )
         except (OSError, ValueError, KeyError, TypeError) as e:

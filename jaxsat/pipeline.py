@@ -140,6 +140,9 @@ def _with_bounds(results: list[SolveResult], settings: Settings, time_limit: flo
     for r, b in zip(results, bounds):
         gap = 1.0 - r.report.value / b.bound if b.bound > 0 else 0.0
         block = {"method": "lagrange", "value": b.bound, "gap": gap, "iterations": b.iterations}
-        info = r.info.replace(details={**r.info.details, "bound": block}, times={**r.info.times, "bound_seconds": b.seconds})
+        # The limit the user gave (the search's own share stays in search_time_limit).
+        limits = {"search_time_limit": r.info.details.get("search_time_limit", r.info.details.get("time_limit")),
+                  "time_limit": settings.time_limit}
+        info = r.info.replace(details={**r.info.details, **limits, "bound": block}, times={**r.info.times, "bound_seconds": b.seconds})
         out.append(dataclasses.replace(r, document={**r.document, "solver": info.as_dict()}, info=info))
     return out

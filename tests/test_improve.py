@@ -127,7 +127,7 @@ def test_ascent_same_alone_and_batched(nine_orbit, tiny_instances):
 
 def test_time_limit_is_kept(tmp_path):
     """A 9-30 file with a 3 s limit: search seconds within 20 % of the limit (the recreate pass
-    runs until the time is spent), the call within the limit + compile + 2 s.
+    runs until the time is spent), the call within the limit + compiles + the bound + 2 s.
     (Small rollout batches: the limit, not the budget, must bind.)"""
     path = write_instance(tmp_path / "i.json", generate_instance("9-30", 0, 11))
     out = tmp_path / "out"
@@ -138,7 +138,10 @@ def test_time_limit_is_kept(tmp_path):
     doc = json.loads((out / "9-30_s11_00.schedule.json").read_text())
     times = doc["solver"]["times"]
     assert 0.8 * 3 <= times["seconds"] <= 1.2 * 3, times
-    assert wall <= 1.2 * 3 + times["compile_seconds"] + 2.0  # compile: the main search's and the recreate pass's
+    # compile: the main search's and the recreate pass's; the bound's 10 % share and its own compile
+    # (jaxsat/bound: float64 JAX, timed with its compile) come after the search.
+    assert times["bound_seconds"] > 0 and doc["solver"]["search_time_limit"] <= 0.9 * 3 + 1e-9
+    assert wall <= 1.2 * 3 + times["compile_seconds"] + times["bound_seconds"] + 2.0
     assert doc["solver"]["time_limit"] == 3.0 and doc["solver"]["simulations"] >= 1
     assert (out / "summary.csv").read_text().splitlines()[0].split(",")[4] == "simulations"
 

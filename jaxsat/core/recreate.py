@@ -10,8 +10,10 @@ A schedule holds, per orbit, the observed windows in execution order. One move o
   4. the lane's value is the whole schedule's expected profit with orbit k so rebuilt (the other
      orbits' failure products enter the density priority, so a task already seen elsewhere is
      worth less here: redundancy is placed where it pays).
-B lanes are one vectorised batch (`candidates`); `improve_step` keeps the best lane when it does
-not lower the value (ties move along plateaus), and the best schedule seen is kept apart.
+B lanes are one vectorised batch (`candidates`; with `orbits_per_move` 2 a second orbit is rebuilt
+after the first). `improve_step` applies the best lane if it raises the value, else a random lane
+that stays within a tolerance of the best value (record-to-record travel; `improve_steps` cools the
+tolerance linearly to 0 over the planned steps), and keeps the best schedule seen apart.
 
 Why this move: the search builds a schedule in time order and cannot revisit an early orbit once
 later ones are seen; greedy insertion never revisits a choice. A slice rebuilt with the rest of the

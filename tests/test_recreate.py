@@ -122,7 +122,7 @@ def test_pass_from_empty_reaches_the_brute_force_optimum(cases, optima):
     values = np.array([r.value for r in results])
     assert all(r.start_value == 0.0 for r in results)
     assert (values <= optima + 1e-9).all()
-    # Measured: every one of the 40 at this budget (seed 0).
+    # Measured: 38 of the 40 at this budget (seed 0), 99.81 % of the optima in total.
     assert np.sum(np.isclose(values, optima, rtol=1e-9)) >= 38
     assert values.sum() >= 0.995 * optima.sum()
     for inst, r in zip(instances, results):

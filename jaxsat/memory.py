@@ -29,13 +29,19 @@ def physical_memory() -> int:
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
+def problem_bytes(shape: tuple[int, int, int]) -> int:
+    """Bytes of one padded `Problem` of bucket `shape` (M, W, N): the [M, W, W] setup and slew
+    matrices, eight [M, W] window fields, the [N] profits."""
+    m, w, n = shape
+    return 4 * m * w * (2 * w + 8) + 4 * n
+
+
 def search_bytes(shape: tuple[int, int, int], batch: int, simulations: int, batch_rollouts: int) -> int:
     """Estimated bytes of one batched search over `batch` problems of bucket `shape` (M, W, N)."""
-    m, w, n = shape
+    _, w, n = shape
     tree = tree_bytes(shape, simulations + 1)
-    problem = 4 * m * w * (2 * w + 8) + 4 * n
     lanes = batch_rollouts * 4 * (2 * w + 2 * n + 16)
-    return batch * (2 * tree + problem + lanes)
+    return batch * (2 * tree + problem_bytes(shape) + lanes)
 
 
 def recreate_bytes(shape: tuple[int, int, int], batch: int, lanes: int, orbits_per_move: int) -> int:
@@ -43,9 +49,8 @@ def recreate_bytes(shape: tuple[int, int, int], batch: int, lanes: int, orbits_p
     orbit of a move, the outside failure products [M, N] and the gap's carry ([W] used and
     segment, [N] failure products); per instance the problem, two schedules and the timeline."""
     m, w, n = shape
-    problem = 4 * m * w * (2 * w + 8) + 4 * n
     lanes_bytes = lanes * orbits_per_move * 4 * (m * n + 3 * w + 2 * n + 16)
-    return batch * (problem + 4 * m * (8 * w + n) + lanes_bytes)
+    return batch * (problem_bytes(shape) + 4 * m * (8 * w + n) + lanes_bytes)
 
 
 def estimate(instances: Sequence[Instance], settings: Settings) -> tuple[int, str]:

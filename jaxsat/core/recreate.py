@@ -109,6 +109,13 @@ class ImproveState:
         def replace(self, **changes) -> ImproveState: ...
 
 
+def observed_failure(problem: Problem, k, windows: chex.Array, mask: chex.Array, base: chex.Array) -> chex.Array:
+    """[N]: `base` times, per task, the product of (1 - p) over orbit k's `windows` ([W] ids, -1
+    allowed) where `mask` ([W] bool) holds."""
+    safe = jnp.maximum(windows, 0)
+    return base.at[problem.task[k, safe]].multiply(jnp.where(mask, 1.0 - problem.p[k, safe], 1.0))
+
+
 def orbit_timeline(problem: Problem, k, seq: chex.Array, length: chex.Array):
     """Orbit k's (begin [W], finish [W], memory [W + 1], energy [W + 1], slew_in [W], fail [N])."""
 
@@ -128,8 +135,7 @@ def orbit_timeline(problem: Problem, k, seq: chex.Array, length: chex.Array):
     (_, _, memory, energy), (begin, finish, mem_before, energy_before, slew) = jax.lax.scan(body, start, jnp.arange(seq.shape[0]))
     valid = jnp.arange(seq.shape[0]) < length
     n = problem.profit.shape[0]
-    fail = jnp.ones(n, jnp.float32).at[problem.task[k, jnp.maximum(seq, 0)]].multiply(
-        jnp.where(valid, 1.0 - problem.p[k, jnp.maximum(seq, 0)], 1.0))
+    fail = observed_failure(problem, k, seq, valid, jnp.ones(n, jnp.float32))
     return begin, finish, jnp.append(mem_before, memory), jnp.append(energy_before, energy), slew, fail
 
 
@@ -194,7 +200,7 @@ def recreate(problem: Problem, schedule: Schedule, line: Timeline, outside: chex
     keep = (pos < cut) | ((pos >= resume) & (pos < length))
     safe = jnp.maximum(seq, 0)
     used = jnp.zeros(w, bool).at[safe].max(keep)
-    kept_fail = jnp.ones_like(outside[0]).at[problem.task[k, safe]].multiply(jnp.where(keep, 1.0 - problem.p[k, safe], 1.0))
+    kept_fail = observed_failure(problem, k, seq, keep, jnp.ones_like(outside[0]))
     into_tail_setup = jnp.where(has_tail, problem.setup[k, :, first], 0.0)  # [W]: setup from each window to the tail
     into_tail_slew = jnp.where(has_tail, problem.slew[k, :, first], 0.0)
     seed = rollout_seed(key)
@@ -243,8 +249,7 @@ def recreate(problem: Problem, schedule: Schedule, line: Timeline, outside: chex
     start = (jnp.int32(0), head_last.astype(jnp.int32), head_time, line.memory[k, cut], line.energy[k, cut], used,
              outside[k] * kept_fail, jnp.full(w, -1, jnp.int32), jnp.bool_(True))
     count, *_, fail, segment, _ = jax.lax.while_loop(lambda c: c[-1], body, start)
-    orbit_fail = kept_fail.at[problem.task[k, jnp.maximum(segment, 0)]].multiply(
-        jnp.where(segment >= 0, 1.0 - problem.p[k, jnp.maximum(segment, 0)], 1.0))
+    orbit_fail = observed_failure(problem, k, segment, segment >= 0, kept_fail)
     return Refill(value=jnp.sum(problem.profit * (1.0 - fail)), segment=segment, count=count, orbit_fail=orbit_fail)
 
 

@@ -26,6 +26,15 @@ from ..schedule import checked_document, decode_actions, plan_value, realize
 from ..solver_info import SolverInfo
 from .compiled import compiled_search
 
+CHUNK_SECONDS = 0.25  # under a time limit, at most about this long between clock readings
+
+
+def next_chunk(remaining: float, per_unit: float) -> int:
+    """How many simulations (or steps) the next chunk of a timed run gets: about CHUNK_SECONDS
+    and never past the deadline, so the limit is kept within a chunk's time, while reading the
+    clock costs one host round trip per chunk; at least 1."""
+    return int(max(1, min(CHUNK_SECONDS, remaining) / max(per_unit, 1e-9)))
+
 
 def instance_key(seed: int, name: str) -> jax.Array:
     """PRNG key of one instance: depends on the seed and the instance's name only, never on
@@ -120,9 +129,7 @@ class Solver:
                 remaining = t0 + share - now
                 if done >= self.config.simulations or remaining <= 0 or bool(np.all(np.asarray(out.finished)[: len(members)])):
                     break
-                # Chunks of at most ~0.25 s and never past the deadline: the limit is kept within a
-                # chunk's time, and reading the clock costs one host round trip per chunk.
-                chunk = int(max(1, min(0.25, remaining) / max(per_simulation, 1e-9)))
+                chunk = next_chunk(remaining, per_simulation)
             seconds = time.perf_counter() - t0
             spent += seconds
             left -= len(members)

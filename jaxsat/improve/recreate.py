@@ -21,13 +21,11 @@ import numpy as np
 from ..check import expected_value
 from ..core.recreate import Schedule
 from ..engine.recreate import compiled_recreate
-from ..engine.solver import instance_key
+from ..engine.solver import instance_key, next_chunk
 from ..instance import Instance
 from ..parallel.layout import choose_layout, pad_rows
 from ..problem import group_by_bucket, pad_instance, stack_problems
 from ..schedule import realize
-
-CHUNK_SECONDS = 0.25  # at most this long between clock readings under a time limit
 
 
 @dataclass
@@ -115,7 +113,7 @@ def recreate_pass(
                 if remaining <= 0:
                     break
                 horizon = int(min(steps, done + remaining / max(per_step, 1e-9)))
-                chunk = int(max(1, min(CHUNK_SECONDS, remaining) / max(per_step, 1e-9)))
+                chunk = next_chunk(remaining, per_step)
         seconds = time.perf_counter() - t0
         busy = (time.process_time() - cpu0) / max(seconds, 1e-9)
         spent += seconds

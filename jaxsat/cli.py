@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .baselines.exact import EXACT_MODELS
 from .errors import FlagError, InputError
 from .results.folder import RunStatus
 from .settings import POLICIES, RULES, Rule, Settings, flag_name
@@ -20,12 +21,11 @@ from .settings import POLICIES, RULES, Rule, Settings, flag_name
 EXIT_REFUSED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
-EXACT_MODELS = ("auto", "sets", "circuit")
 SEED = RULES["seed"]
 # Flags of the other commands, checked after parsing by the same rules as the solve settings:
 # {command: {attribute: rule}}; a bad value is one line naming the flag.
 FLAG_RULES: dict[str, dict[str, Rule]] = {
-    "exact": {"time_limit": Rule(float, positive=True), "seed": SEED},
+    "exact": {"time_limit": Rule(float, positive=True), "seed": SEED, "bound_iterations": Rule(int, minimum=0)},
     "simulate": {"seed": SEED},
     "generate": {"seed": SEED},
     "bench": {"c": RULES["c"]},
@@ -98,17 +98,21 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     bench.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
 
-    exact = sub.add_parser("exact", help="solve one instance with OR-Tools CP-SAT (optimum or bound)")
+    exact = sub.add_parser("exact", help="solve one instance with OR-Tools (CP-SAT, or SCIP for the flow model): optimum or bound")
     exact.add_argument("instance", type=Path)
     exact.add_argument("--time-limit", type=float, default=60.0, help="wall-clock seconds (see --deterministic)")
     exact.add_argument("--deterministic", action="store_true",
-                       help="count the limit in CP-SAT's deterministic time: reproducible even when stopped by it")
+                       help="count the limit in CP-SAT's deterministic time: reproducible even when stopped by it "
+                            "(auto then never picks flow)")
     exact.add_argument("--workers", type=_positive_int, default=1)
     exact.add_argument("--model", choices=EXACT_MODELS, default="auto",
-                       help="orbit model: enumerated window sets (tight; small orbits) or a circuit (any size); auto picks")
+                       help="orbit model: enumerated window sets (CP-SAT; small orbits), a flow through the window "
+                            "graph (SCIP; fixed windows) or a circuit (CP-SAT; any orbit); auto picks flow, else sets, else circuit")
     exact.add_argument("--seed", type=int, default=0)
     exact.add_argument("--hint", type=Path, metavar="SCHEDULE",
-                       help="a checked schedule (e.g. greedy's) that CP-SAT tries first: it starts from that value")
+                       help="a checked schedule (e.g. greedy's or solve's) that the solver tries first: it starts from that value")
+    exact.add_argument("--bound-iterations", type=int, default=300,
+                       help="subgradient steps of the Lagrangian bound printed beside the solver's (0: none)")
     exact.add_argument("--out", type=Path, required=True, help="schedule file to write")
 
     bound = sub.add_parser("bound", help="an upper bound on each instance's expected profit (Lagrangian decomposition, JAX)")
@@ -272,19 +276,22 @@ def cmd_bench(args, status: RunStatus) -> int:
 def cmd_exact(args, status: RunStatus) -> int:
     require("ortools", "exact", "exact")
     from .baselines.exact import solve_exact
+    from .bound.rows import start_bound
     from .instance import load_instance
     from .results.files import check_output_file, write_json
 
     inst = load_instance(args.instance)
     check_output_file(args.out, "--out")
     hint = [[o["window"] for o in seq] for seq in feasible(args.instance, args.hint)[1]["orbits"]] if args.hint else None
+    lagrangian = start_bound(inst, hint, args.bound_iterations)
     try:
         r = solve_exact(inst, time_limit=args.time_limit, seed=args.seed, workers=args.workers,
-                        deterministic=args.deterministic, model_kind=args.model, hint=hint)
-    except ValueError as e:  # --model sets on an orbit too dense to enumerate
+                        deterministic=args.deterministic, model_kind=args.model, hint=hint,
+                        details={"lagrangian_bound": lagrangian})
+    except ValueError as e:  # --model sets on an orbit too dense to enumerate, flow on agile windows
         raise FlagError(str(args.instance), "--model", str(e)) from None
     write_json(args.out, r.document)
-    print("\n".join(r.lines(inst.name, args.time_limit) + [f"checked schedule written to {args.out}"]))
+    print("\n".join(r.lines(inst.name, args.time_limit, lagrangian) + [f"checked schedule written to {args.out}"]))
     return 0
 
 

@@ -14,7 +14,7 @@ from jaxsat.generate import generate_instance
 from jaxsat.instance import load_instance
 
 from conftest import FIXTURES, SMALL
-from reference import brute_force_optimum, plain_greedy_windows
+from reference import brute_force_optimum, plain_greedy_windows, random_tiny_instance
 
 
 @pytest.mark.parametrize("model_kind", ["sets", "circuit"])
@@ -27,6 +27,56 @@ def test_exact_equals_brute_force(tiny_instances, model_kind):
         assert r.bound == pytest.approx(r.value, abs=1e-5)
         assert check_schedule(inst, r.document).feasible
         assert r.document["solver"]["repaired"] == 0  # the integer model's rounding is conservative
+
+
+def test_flow_model_equals_brute_force_on_fixed_windows():
+    """SCIP's flow model: the brute-force optimum, OPTIMAL, on 40 random fixed-window instances
+    (binding budgets, arbitrary setups and slews), and hinted with greedy it still proves it."""
+    rng = np.random.default_rng(20261216)
+    for n in range(40):
+        inst = random_tiny_instance(rng, f"fixed-{n:02d}", agile=False)
+        hint = greedy_windows(inst) if n % 2 else None
+        r = solve_exact(inst, time_limit=20.0, model_kind="flow", hint=hint)
+        assert r.model == "flow" and r.document["solver"]["name"] == "scip" and r.status == "OPTIMAL", inst.name
+        assert r.value == pytest.approx(brute_force_optimum(inst), abs=1e-9), inst.name
+        assert r.bound == pytest.approx(r.value, abs=1e-6) and r.document["solver"]["repaired"] == 0
+        assert check_schedule(inst, r.document).feasible
+
+
+def test_flow_arcs_follow_the_checker_and_refuse_slack_and_cycles():
+    from jaxsat.baselines.exact import flow_arcs
+    from jaxsat.schedule import realize_orbit
+
+    rng = np.random.default_rng(7)
+    for n in range(10):
+        o = random_tiny_instance(rng, f"fixed-{n}", agile=False).orbits[0]
+        arcs = set(flow_arcs(o))
+        for a in range(o.num_windows):
+            for b in range(o.num_windows):
+                if a != b:  # an arc iff the checker's replay keeps b right after a (budgets aside)
+                    timed = dataclasses.replace(o, memory_capacity=1e9, energy_capacity=1e9)
+                    assert ((a, b) in arcs) == (realize_orbit(timed, [a, b])[1] == 0), (n, a, b)
+    agile = next(i for i in (random_tiny_instance(rng, f"agile-{n}") for n in range(20))
+                 if any(np.any(o.latest_start > o.start) for o in i.orbits))
+    assert any(flow_arcs(o) is None for o in agile.orbits)
+    with pytest.raises(ValueError, match="fixed windows"):
+        solve_exact(agile, model_kind="flow")
+    # two zero-length windows at one time, no setup: each may follow the other, a cycle
+    base = random_tiny_instance(rng, "zero", agile=False).orbits[0]
+    w = base.num_windows
+    zero = dataclasses.replace(base, start=np.full(w, 5.0), end=np.full(w, 5.0), duration=np.zeros(w),
+                               latest_start=np.full(w, 5.0), setup_time=np.zeros((w, w)))
+    assert w < 2 or flow_arcs(zero) is None
+
+
+def test_auto_picks_the_flow_model_and_deterministic_skips_it():
+    inst = generate_instance("9-20", 0, 0)
+    r = solve_exact(inst, time_limit=30.0)
+    assert r.model == "flow" and r.status == "OPTIMAL" and r.document["solver"]["mip_solver"].startswith("SCIP")
+    d = solve_exact(inst, time_limit=0.5, deterministic=True)
+    assert d.model == "sets" and d.value <= r.value + 1e-9
+    with pytest.raises(ValueError, match="deterministic"):
+        solve_exact(inst, model_kind="flow", deterministic=True)
 
 
 def test_window_sets_are_exactly_the_feasible_maximal_sets(tiny_instances):
@@ -49,10 +99,12 @@ def test_window_sets_are_exactly_the_feasible_maximal_sets(tiny_instances):
             assert orbit_window_sets(o, 0) is None or sets == [()]
 
 
-def test_auto_model_proves_9_10_optimal():
+def test_every_model_agrees_on_a_9_10_optimum():
     inst = load_instance(FIXTURES.parent.parent / "data" / "sets" / "9-10" / "9-10_s0_01.json")
     r = solve_exact(inst, time_limit=20.0)
-    assert r.model == "sets" and r.status == "OPTIMAL" and r.bound == pytest.approx(r.value, abs=1e-4)
+    assert r.model == "flow" and r.status == "OPTIMAL" and r.bound == pytest.approx(r.value, abs=1e-6)
+    sets = solve_exact(inst, time_limit=20.0, model_kind="sets")
+    assert sets.status == "OPTIMAL" and sets.value == pytest.approx(r.value, abs=1e-9)
     circuit = solve_exact(inst, time_limit=2.0, model_kind="circuit")
     assert circuit.value <= r.value + 1e-9 and circuit.bound >= r.value - 1e-4
 
@@ -128,13 +180,13 @@ def test_exact_without_a_solution_writes_strict_json(tmp_path, capsys):
     assert check_schedule(inst, r.document).feasible
 
 
-@pytest.mark.parametrize("model_kind", ["sets", "circuit"])
+@pytest.mark.parametrize("model_kind", ["sets", "flow", "circuit"])
 def test_exact_hint_starts_from_the_hinted_value(model_kind):
     """Hinted with greedy's schedule, CP-SAT stopped early still returns at least greedy's value
     (on this instance the circuit model finds 94.5 without it in the same deterministic time)."""
     inst = generate_instance("9-20", 0, 0)
     greedy = solve_greedy(inst)
     hint = [[obs["window"] for obs in seq] for seq in greedy.document["orbits"]]
-    r = solve_exact(inst, time_limit=0.5, deterministic=True, model_kind=model_kind, hint=hint)
+    r = solve_exact(inst, time_limit=0.5, deterministic=model_kind != "flow", model_kind=model_kind, hint=hint)
     assert r.value >= greedy.report.value - 1e-9 > 0
     assert check_schedule(inst, r.document).feasible

@@ -1,19 +1,31 @@
-"""Exact reference: the m-SatCSP as a CP-SAT model (OR-Tools).
+"""Exact reference: the m-SatCSP as a CP-SAT or a MIP model (OR-Tools).
 
-Two models of an orbit's feasible schedules, the same objective:
+Three models of an orbit's feasible schedules, the same objective; "auto" picks the first that
+applies to every orbit of the instance:
 
-- "sets" (the default where it fits): every window set an orbit can observe is enumerated in
+- "flow" (fixed windows): with no slack in any window an observation's start and finish are the
+  window's, so "b may follow a" (a's end + setup <= b's start, the checker's float64 arithmetic) is
+  a fixed arc and an orbit's schedule is a path through that acyclic arc graph: one unit of flow
+  from the orbit's start to its end, through every observed window; slew energy on the arcs, memory
+  and energy as knapsack rows. Without the budgets this is a network matrix, so the LP relaxation
+  is the convex hull of the orbit's paths; with them it stays within a few tenths of a percent of
+  the optimum on the 9-orbit sets (a 9-60 file: LP 278.11, optimum 277.19), where CP-SAT's bound on
+  the same model stalls (433 after 60 s on 2 workers). So it is solved by SCIP, an LP-based branch
+  and bound (bundled with OR-Tools, one thread), in floating point with the relative gap set to 0:
+  OPTIMAL means SCIP closed the gap within its tolerances (feasibility 1e-6); the schedule's value
+  is the checker's, and a solution the checker has to repair is never called OPTIMAL. Arc graphs
+  with a cycle (zero-length windows within the tolerance of each other) are left to the others.
+- "sets" (agile windows, small orbits): every window set an orbit can observe is enumerated in
   float64 with the checker's arithmetic (depth-first over sequences, Pareto-pruned on finish time
   and energy per (set, last window)); sets that some one-window extension keeps feasible are
   dropped, since adding an observation never lowers the objective. The model picks exactly one set
-  per orbit. This is each orbit's convex hull, so the LP bound is far tighter than the circuit's,
-  and CP-SAT proves optima on sets the circuit model cannot (docs/RESULTS.md). Used when every
-  orbit has at most `max_sets` such sets and the enumeration visits at most `max_states` states.
-- "circuit": per orbit, a circuit over {orbit start/end node} ∪ windows: an arc a -> b means "b right after a",
-a window's self-loop means "not observed", the start node's self-loop means "empty orbit". Arc
-literals enforce start precedence with setup time and carry the slew energy; memory and energy
-budgets are linear in the window and arc literals; agile windows are start-variable domains.
-Used for orbits too dense to enumerate ("auto" picks per instance).
+  per orbit (CP-SAT). This is each orbit's convex hull. Used when every orbit has at most
+  `max_sets` such sets and the enumeration visits at most `max_states` states.
+- "circuit" (any orbit): per orbit, a CP-SAT circuit over {orbit start/end node} ∪ windows: an arc
+  a -> b means "b right after a", a window's self-loop means "not observed", the start node's
+  self-loop means "empty orbit". Arc literals enforce start precedence with setup time and carry
+  the slew energy; memory and energy budgets are linear in the window and arc literals; agile
+  windows are start-variable domains.
 
 The objective is exact: for each task, one boolean per subset of the orbits it has windows in
 (exactly one is true, and "observed in orbit k" equals the sum of the subsets containing k), with
@@ -21,17 +33,19 @@ weight w_i (1 - prod_{k in S} (1 - p_ik)). A task with more than `max_subset_orb
 need too many subsets; it gets the concave over-estimate min(w_i, sum_k w_i p_ik [observed in k])
 instead, so the model's optimum becomes an upper *bound* (status FEASIBLE, never OPTIMAL).
 
-In the circuit model CP-SAT works in integers. Times are scaled by `time_scale` and rounded towards feasibility (start
-domains inward, durations and setups up), budgets likewise (needs up, capacities down), so every
-solution is feasible for the float64 checker; a value within 1e-6 of an integer is taken as that
-integer, so decimal inputs (e.g. 0.1 s) are not rounded away. Objective weights are scaled by
-`value_scale`; the checker recomputes the schedule's true value.
+CP-SAT works in integers: in the circuit model times are scaled by `time_scale` and rounded
+towards feasibility (start domains inward, durations and setups up), budgets likewise (needs up,
+capacities down), so every solution is feasible for the float64 checker; a value within 1e-6 of an
+integer is taken as that integer, so decimal inputs (e.g. 0.1 s) are not rounded away. Objective
+weights are scaled by `value_scale`; the checker recomputes the schedule's true value.
 
-Reproducibility: `random_seed` is set and, with `workers` > 1, the workers are interleaved
+Reproducibility: CP-SAT's `random_seed` is set and, with `workers` > 1, the workers are interleaved
 (`interleave_search`), so a solve that ends before its limit (OPTIMAL, or proven infeasible) is
 reproducible. A solve stopped by a wall-clock limit may stop at a different point; with
 `deterministic=True` the limit counts CP-SAT's deterministic time instead, and the same seed and
 inputs give the same schedule (here 60 deterministic units took 180-210 wall seconds on 9-20).
+SCIP is deterministic given its seed (`randomization/randomseedshift`) but has no deterministic
+time limit: "auto" with `deterministic` skips the flow model.
 """
 
 from __future__ import annotations
@@ -39,10 +53,12 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..check import expected_value
 from ..instance import Instance
 from ..numerics import TIME_TOL, budget_tolerance
 from ..schedule import checked_document, realize
@@ -85,13 +101,16 @@ class ExactResult:
     relaxed_tasks: list[int] = field(default_factory=list)
     model: str = "circuit"  # which orbit model was used: "sets" or "circuit"
 
-    def lines(self, name: str, time_limit: float) -> list[str]:
-        """What `jaxsat exact` prints about the result."""
+    def lines(self, name: str, time_limit: float, lagrangian: dict | None = None) -> list[str]:
+        """What `jaxsat exact` prints about the result (`lagrangian`: the bound printed beside)."""
         note = f" (relaxed objective for {len(self.relaxed_tasks)} tasks: bound only)" if self.relaxed_tasks else ""
         if self.status == "UNKNOWN":
             note += f"; no solution within {time_limit:g} s: the schedule written is empty"
         bound = f"{self.bound:.6f}" if self.bound == self.bound else "none"
-        return [f"{name}: status {self.status}, value {self.value:.6f}, best bound {bound}, {self.seconds:.2f} s, {self.model} model{note}"]
+        solver = "SCIP" if self.model == "flow" else "CP-SAT"
+        beside = f", Lagrangian bound {lagrangian['value']:.6f}" if lagrangian else ""
+        return [f"{name}: status {self.status}, value {self.value:.6f}, best bound {bound}{beside}, {self.seconds:.2f} s, "
+                f"{self.model} model ({solver}){note}"]
 
 
 def solve_exact(
@@ -106,17 +125,29 @@ def solve_exact(
     model_kind: str = "auto",
     max_sets: int = 20_000,
     hint: list[list[int]] | None = None,
+    details: dict | None = None,
 ) -> ExactResult:
-    """Solve `inst`; `model_kind` is "auto" (sets where every orbit enumerates within `max_sets`,
-    else circuit), "sets" (error if it does not fit) or "circuit". `hint`: a feasible schedule's
-    window sequences per orbit (e.g. greedy's), given to CP-SAT as its first solution to try."""
-    from ortools.sat.python import cp_model
+    """Solve `inst`; `model_kind` is "auto" (flow where every orbit has fixed windows, else sets
+    where every orbit enumerates within `max_sets`, else circuit), "sets" or "flow" (an error if it
+    does not apply) or "circuit". `hint`: a feasible schedule's window sequences per orbit (e.g.
+    greedy's), given to the solver as its first solution to try. `details`: extra fields for the
+    schedule's solver block (the CLI's Lagrangian bound).
 
-    if model_kind not in ("auto", "sets", "circuit"):
-        raise ValueError(f"model_kind must be auto, sets or circuit, got {model_kind!r}")
+    With `deterministic`, "auto" never picks flow: SCIP has no deterministic time limit, so a flow
+    solve stopped by its limit is not reproducible (one that finishes is)."""
+    if model_kind not in EXACT_MODELS:
+        raise ValueError(f"model_kind must be one of {', '.join(EXACT_MODELS)}, got {model_kind!r}")
     t_build = time.perf_counter()
+    if model_kind == "flow" and deterministic:
+        raise ValueError("the flow model (SCIP) has no deterministic time limit; use sets or circuit")
+    if model_kind == "flow" or (model_kind == "auto" and not deterministic):
+        arcs = [flow_arcs(o) for o in inst.orbits]
+        if all(a is not None for a in arcs):
+            return _solve_flow(inst, arcs, time_limit, seed, max_subset_orbits, hint, t_build, details or {})
+        if model_kind == "flow":
+            raise ValueError(f"{inst.name}: the flow model needs fixed windows (no slack) in every orbit; use the circuit model")
     window_sets = None
-    if model_kind != "circuit":
+    if model_kind in ("auto", "sets"):
         window_sets = []
         for o in inst.orbits:  # stop at the first orbit too dense to enumerate
             window_sets.append(orbit_window_sets(o, max_sets))
@@ -126,8 +157,40 @@ def solve_exact(
             if model_kind == "sets":
                 raise ValueError(f"{inst.name}: an orbit has more than {max_sets} window sets; use the circuit model")
             window_sets = None
-    used_model = "circuit" if window_sets is None else "sets"
+    return _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, time_scale, value_scale,
+                        max_subset_orbits, hint, t_build, details or {})
 
+
+EXACT_MODELS = ("auto", "sets", "flow", "circuit")
+
+
+def _task_terms(inst: Instance, observed: Iterable[tuple[int, int]], max_subset_orbits: int):
+    """Per task with windows, in task order: (task, its windows [(orbit, window)], the gain
+    w_i (1 - prod_S (1 - p)) of every subset S of them, or None where there are more than
+    `max_subset_orbits` windows: the objective relaxes that task, see the module doc)."""
+    windows_of_task: dict[int, list[tuple[int, int]]] = {}
+    for k, j in observed:
+        windows_of_task.setdefault(int(inst.orbits[k].task[j]), []).append((k, j))
+    for i, windows in sorted(windows_of_task.items()):
+        w = float(inst.profit[i])
+        p = [float(inst.orbits[k].p[j]) for k, j in windows]
+        if len(windows) > max_subset_orbits:
+            yield i, windows, None
+            continue
+        subsets = [
+            (subset, w * (1.0 - float(np.prod([1.0 - p[s] for s in subset]))))
+            for r in range(len(windows) + 1)
+            for subset in itertools.combinations(range(len(windows)), r)
+        ]
+        yield i, windows, subsets
+
+
+def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, time_scale, value_scale,
+                 max_subset_orbits, hint, t_build, extra: dict) -> ExactResult:
+    """The sets model (`window_sets` given) or the circuit model, solved by CP-SAT."""
+    from ortools.sat.python import cp_model
+
+    used_model = "circuit" if window_sets is None else "sets"
     model = cp_model.CpModel()
     chosen: dict[tuple[int, int], object] = {}
     arcs_of: list[dict[tuple[int, int], object]] = []
@@ -140,27 +203,21 @@ def solve_exact(
 
     objective = []
     relaxed: list[int] = []
-    windows_of_task: dict[int, list[tuple[int, int]]] = {}
-    for (k, j) in chosen:
-        windows_of_task.setdefault(int(inst.orbits[k].task[j]), []).append((k, j))
-    for i, windows in sorted(windows_of_task.items()):
-        w = float(inst.profit[i])
-        p = [float(inst.orbits[k].p[j]) for k, j in windows]
-        if len(windows) <= max_subset_orbits:
-            subsets = []
-            for r in range(len(windows) + 1):
-                for subset in itertools.combinations(range(len(windows)), r):
-                    y = model.NewBoolVar(f"y_{i}_{'_'.join(map(str, subset))}")
-                    subsets.append((subset, y))
-                    gain = w * (1.0 - float(np.prod([1.0 - p[s] for s in subset])))
-                    objective.append((round(gain * value_scale), y))
-            model.AddExactlyOne(y for _, y in subsets)
+    for i, windows, subsets in _task_terms(inst, chosen, max_subset_orbits):
+        if subsets is not None:
+            ys = []
+            for subset, gain in subsets:
+                y = model.NewBoolVar(f"y_{i}_{'_'.join(map(str, subset))}")
+                ys.append((subset, y))
+                objective.append((round(gain * value_scale), y))
+            model.AddExactlyOne(y for _, y in ys)
             for n, kj in enumerate(windows):
-                model.Add(chosen[kj] == sum(y for subset, y in subsets if n in subset))
+                model.Add(chosen[kj] == sum(y for subset, y in ys if n in subset))
         else:
             relaxed.append(i)
+            w = float(inst.profit[i])
             z = model.NewIntVar(0, round(w * value_scale), f"z_{i}")
-            model.Add(z <= sum(round(w * pk * value_scale) * chosen[kj] for pk, kj in zip(p, windows)))
+            model.Add(z <= sum(round(w * float(inst.orbits[k].p[j]) * value_scale) * chosen[(k, j)] for k, j in windows))
             objective.append((1, z))
     model.Maximize(sum(c * v for c, v in objective))
     if hint is not None:
@@ -189,7 +246,8 @@ def solve_exact(
     if relaxed and status == "OPTIMAL":
         status = "FEASIBLE"  # optimal for the relaxation only: its objective is a bound
 
-    if code in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+    solved = code in (cp_model.OPTIMAL, cp_model.FEASIBLE)
+    if solved:
         if window_sets is None:
             windows = [_orbit_order(solver, arcs) for arcs in arcs_of]
         else:
@@ -198,31 +256,184 @@ def solve_exact(
     else:
         windows = [[] for _ in inst.orbits]
         bound = float("nan")
+    details = {
+        "model": used_model,
+        "window_sets": sum(len(ws) for ws in window_sets) if window_sets is not None else None,
+        "status": status,
+        "objective": solver.ObjectiveValue() / value_scale if solved else None,
+        "best_bound": bound if np.isfinite(bound) else None,  # strict JSON: no NaN
+        "relaxed_tasks": relaxed,
+        "time_limit": time_limit,
+        "deterministic_time": deterministic,
+        "workers": workers,
+        "time_scale": time_scale,
+        "value_scale": value_scale,
+        **extra,
+    }
+    return _result(inst, windows, "cp-sat", status, bound, seconds, build_seconds, seed, relaxed, used_model, details)
+
+
+def _result(inst, windows, name, status, bound, seconds, build_seconds, seed, relaxed, used_model, details) -> ExactResult:
+    """The checked schedule of `windows` with the solver block, as an ExactResult."""
     plan = realize(inst, windows)
     info = SolverInfo(
-        name="cp-sat",
-        variant="cp-sat",
-        winner="cp-sat",
+        name=name,
+        variant=name,
+        winner=name,
         seed=seed,
         repaired=plan.repaired,
         times={"solve_seconds": seconds, "build_seconds": build_seconds},
-        details={
-            "model": used_model,
-            "window_sets": sum(len(ws) for ws in window_sets) if window_sets is not None else None,
-            "status": status,
-            "objective": solver.ObjectiveValue() / value_scale if code in (cp_model.OPTIMAL, cp_model.FEASIBLE) else None,
-            "best_bound": bound if np.isfinite(bound) else None,  # strict JSON: no NaN
-            "relaxed_tasks": relaxed,
-            "time_limit": time_limit,
-            "deterministic_time": deterministic,
-            "workers": workers,
-            "time_scale": time_scale,
-            "value_scale": value_scale,
-        },
+        details=details,
         versions={"ortools": _ortools_version()},
     )
     document, report = checked_document(inst, plan, info.as_dict())
     return ExactResult(document, status, report.value, bound, seconds, relaxed, used_model)
+
+
+def flow_arcs(o) -> list[tuple[int, int]] | None:
+    """Every (a, b) such that window b may be observed right after window a, for an orbit whose
+    windows are all fixed; None when a window has slack, or when the arcs close a cycle (only
+    zero-length windows within the tolerance of each other can), since a flow would then allow a
+    loop apart from the orbit's path.
+
+    The arithmetic is `schedule.realize_orbit`'s: a fixed window is observed at its start, so it is
+    ready at (start - origin) + duration whatever came before it."""
+    if np.any(o.latest_start != o.start):
+        return None
+    start = o.start - o.origin
+    ready = start + o.duration
+    follows = np.maximum(start[None, :], ready[:, None] + o.setup_time) <= (o.latest_start - o.origin)[None, :] + TIME_TOL
+    np.fill_diagonal(follows, False)
+    indegree = follows.sum(axis=0)
+    free = [j for j in range(o.num_windows) if indegree[j] == 0]
+    seen = 0
+    while free:  # Kahn's order: every window is reached iff there is no cycle
+        a = free.pop()
+        seen += 1
+        for b in np.flatnonzero(follows[a]):
+            indegree[b] -= 1
+            if indegree[b] == 0:
+                free.append(int(b))
+    if seen < o.num_windows:
+        return None
+    return [(int(a), int(b)) for a, b in zip(*np.nonzero(follows))]
+
+
+def _solve_flow(inst, arcs_of, time_limit, seed, max_subset_orbits, hint, t_build, extra: dict) -> ExactResult:
+    """The flow model (module doc), solved by SCIP through OR-Tools' linear solver wrapper."""
+    from ortools.linear_solver import pywraplp
+
+    solver = pywraplp.Solver.CreateSolver("SCIP")
+    x: dict[tuple[int, int], object] = {}
+    paths = []  # per orbit: (first [W], arc literals {(a, b): var}, last [W], empty)
+    for k, (o, arcs) in enumerate(zip(inst.orbits, arcs_of)):
+        w = o.num_windows
+        for j in range(w):
+            x[(k, j)] = solver.BoolVar(f"x_{k}_{j}")
+        lits = {(a, b): solver.BoolVar(f"arc_{k}_{a}_{b}") for a, b in arcs}
+        first = [solver.BoolVar(f"first_{k}_{j}") for j in range(w)]
+        last = [solver.BoolVar(f"last_{k}_{j}") for j in range(w)]
+        empty = solver.BoolVar(f"empty_{k}")
+        into: list[list] = [[] for _ in range(w)]
+        out: list[list] = [[] for _ in range(w)]
+        for (a, b), lit in lits.items():
+            out[a].append(lit)
+            into[b].append(lit)
+        solver.Add(solver.Sum(first) + empty == 1)
+        solver.Add(solver.Sum(last) + empty == 1)
+        for j in range(w):
+            solver.Add(solver.Sum(into[j]) + first[j] == x[(k, j)])
+            solver.Add(solver.Sum(out[j]) + last[j] == x[(k, j)])
+        need = o.duration * o.memory_rate
+        solver.Add(solver.Sum([float(need[j]) * x[(k, j)] for j in range(w)])
+                   <= o.memory_capacity + budget_tolerance(o.memory_capacity))
+        energy = o.duration * o.energy_rate
+        solver.Add(solver.Sum([float(energy[j]) * x[(k, j)] for j in range(w)]
+                              + [float(o.slew_energy[a, b]) * lit for (a, b), lit in lits.items()])
+                   <= o.energy_capacity + budget_tolerance(o.energy_capacity))
+        paths.append((first, lits, last, empty))
+
+    objective = []
+    relaxed: list[int] = []
+    hinted = set() if hint is None else {(k, j) for k, seq in enumerate(hint) for j in seq}
+    hint_vars, hint_values = [], []
+    for i, windows, subsets in _task_terms(inst, x, max_subset_orbits):
+        if subsets is None:
+            relaxed.append(i)
+            w = float(inst.profit[i])
+            z = solver.NumVar(0.0, w, f"z_{i}")
+            solver.Add(z <= solver.Sum([w * float(inst.orbits[k].p[j]) * x[(k, j)] for k, j in windows]))
+            objective.append(z)
+            continue
+        # Continuous: once the x are 0/1 the one subset whose members are the observed windows is the
+        # only solution, so the y need no branching.
+        ys = [(subset, solver.NumVar(0.0, 1.0, f"y_{i}_{'_'.join(map(str, subset))}")) for subset, _ in subsets]
+        solver.Add(solver.Sum([y for _, y in ys]) == 1)
+        for n, kj in enumerate(windows):
+            solver.Add(solver.Sum([y for subset, y in ys if n in subset]) == x[kj])
+        objective.extend(gain * y for (_, gain), (_, y) in zip(subsets, ys))
+        if hint is not None:
+            on = tuple(n for n, kj in enumerate(windows) if kj in hinted)
+            hint_vars += [y for _, y in ys]
+            hint_values += [float(subset == on) for subset, _ in ys]
+    solver.Maximize(solver.Sum(objective))
+    if hint is not None:
+        for k, ((first, lits, last, empty), seq) in enumerate(zip(paths, hint)):
+            steps = set(zip(seq, seq[1:]))
+            hint_vars += [x[(k, j)] for j in range(len(first))] + first + last + [empty] + list(lits.values())
+            hint_values += ([float(j in seq) for j in range(len(first))] + [float(bool(seq) and seq[0] == j) for j in range(len(first))]
+                            + [float(bool(seq) and seq[-1] == j) for j in range(len(first))] + [float(not seq)]
+                            + [float(key in steps) for key in lits])
+        solver.SetHint(hint_vars, hint_values)
+
+    solver.SetSolverSpecificParametersAsString(f"randomization/randomseedshift = {seed}\n")
+    solver.SetTimeLimit(max(1, int(time_limit * 1000)))
+    params = pywraplp.MPSolverParameters()
+    params.SetDoubleParam(pywraplp.MPSolverParameters.RELATIVE_MIP_GAP, 0.0)  # the wrapper's default is 1e-4
+    build_seconds = time.perf_counter() - t_build
+    t0 = time.perf_counter()
+    code = solver.Solve(params)
+    seconds = time.perf_counter() - t0
+    status = _MIP_STATUS.get(code, "UNKNOWN")
+    solved = code in (pywraplp.Solver.OPTIMAL, pywraplp.Solver.FEASIBLE)
+    windows = [_flow_order(path) for path in paths] if solved else [[] for _ in inst.orbits]
+    bound = float(solver.Objective().BestBound()) if solved else float("nan")
+    objective_value = float(solver.Objective().Value()) if solved else None
+    if status == "OPTIMAL":
+        plan = realize(inst, windows)
+        value = expected_value(inst, [[j for j, _ in seq] for seq in plan.orbits])
+        if relaxed or plan.repaired or abs(value - objective_value) > 1e-6 * max(1.0, abs(value)):
+            status = "FEASIBLE"  # a relaxed objective, or a solution the checker had to repair: not a proof
+    details = {
+        "model": "flow",
+        "arcs": sum(len(a) for a in arcs_of),
+        "status": status,
+        "objective": objective_value,
+        "best_bound": bound if np.isfinite(bound) else None,
+        "relaxed_tasks": relaxed,
+        "time_limit": time_limit,
+        "deterministic_time": False,
+        "workers": 1,  # SCIP runs one thread
+        "mip_solver": solver.SolverVersion(),
+        "relative_gap_limit": 0.0,
+        **extra,
+    }
+    return _result(inst, windows, "scip", status, bound, seconds, build_seconds, seed, relaxed, "flow", details)
+
+
+def _flow_order(path) -> list[int]:
+    """Window indices along the orbit's unit of flow."""
+    first, lits, _, _ = path
+    nxt = {a: b for (a, b), lit in lits.items() if lit.solution_value() > 0.5}
+    node = next((j for j, lit in enumerate(first) if lit.solution_value() > 0.5), None)
+    order = []
+    while node is not None and len(order) <= len(first):
+        order.append(node)
+        node = nxt.get(node)
+    return order
+
+
+_MIP_STATUS = {0: "OPTIMAL", 1: "FEASIBLE", 2: "INFEASIBLE", 3: "UNBOUNDED", 4: "ABNORMAL", 5: "MODEL_INVALID", 6: "UNKNOWN"}
 
 
 def _ortools_version() -> str:

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..baselines.greedy import solve_greedy
-from ..check import check_schedule, load_schedule
+from ..check import check_schedule, expected_value, load_schedule
 from ..errors import InstanceError
 from ..instance import Instance
 from .lagrange import lagrangian_bounds
@@ -44,3 +44,14 @@ def bound_rows(instances: Sequence[Instance], folder: Path | None = None, iterat
          "iterations": b.iterations, "seconds": f"{b.seconds:.3f}"}
         for inst, (value, _, source), b in zip(instances, refs, bounds)
     ]
+
+
+def start_bound(inst: Instance, start: list[list[int]] | None, iterations: int) -> dict | None:
+    """The Lagrangian bound `jaxsat exact` prints beside its solver's: {method, value, iterations,
+    seconds}, its steps aimed at `start`'s value (greedy's where None); None for 0 iterations."""
+    if iterations == 0:
+        return None
+    if start is None:
+        start = [[o["window"] for o in seq] for seq in solve_greedy(inst).document["orbits"]]
+    b = lagrangian_bounds([inst], [expected_value(inst, start)], iterations, starts=[start])[0]
+    return {"method": "lagrangian", "value": b.bound, "iterations": b.iterations, "seconds": b.seconds}

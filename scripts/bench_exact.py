@@ -1,0 +1,82 @@
+"""Proven optima and the default's distance to them: for each set, the default pipeline at each
+`--limits` seconds per instance (one `jaxsat solve` call per limit), then `jaxsat exact` on every
+file, hinted with the schedule of the `--hint-limit` solve, `--exact-limit` seconds, `--workers`;
+one JSON row per instance: the exact status, value, solver bound and Lagrangian bound, and per
+limit the default's value, its bound and gap (from summary.csv) and its share of the optimum.
+
+    .venv/bin/python scripts/bench_exact.py --sets 9-40 9-50 9-60 --limits 10 --exact-limit 60 \\
+        --out results/exact.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+JAXSAT = [sys.executable, "-m", "jaxsat"]
+
+
+def run(args: list[str]) -> str:
+    p = subprocess.run(JAXSAT + args, capture_output=True, text=True, cwd=ROOT)
+    if p.returncode != 0:
+        raise SystemExit(f"jaxsat {' '.join(args)} failed:\n{p.stderr[-2000:]}")
+    return p.stdout
+
+
+def summary(folder: Path) -> dict[str, dict]:
+    with (folder / "summary.csv").open() as f:
+        return {row["instance"]: row for row in csv.DictReader(f)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sets", nargs="*", default=["9-40", "9-50", "9-60"], help="folders of data/sets")
+    ap.add_argument("--limits", nargs="+", type=float, default=[10.0], help="solve seconds per instance")
+    ap.add_argument("--hint-limit", type=float, default=10.0, help="the solve whose schedules hint exact")
+    ap.add_argument("--exact-limit", type=float, default=60.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--work", type=Path, default=ROOT / "results" / "exact")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "exact.jsonl")
+    a = ap.parse_args()
+    limits = sorted(set(a.limits) | {a.hint_limit})
+    for name in a.sets:
+        files = sorted((ROOT / "data" / "sets" / name).glob("*.json"))
+        solved = {}
+        for limit in limits:
+            out = a.work / name / f"solve-{limit:g}s"
+            run(["solve", *map(str, files), "--time-limit", str(limit * len(files)), "--out", str(out), "--quiet", "--force"])
+            solved[limit] = (out, summary(out))
+        for f in files:
+            inst = f.stem
+            hint = solved[a.hint_limit][0] / f"{inst}.schedule.json"
+            target = a.work / name / "exact" / f"{inst}.schedule.json"
+            target.parent.mkdir(parents=True, exist_ok=True)
+            printed = run(["exact", str(f), "--hint", str(hint), "--time-limit", str(a.exact_limit),
+                           "--workers", str(a.workers), "--out", str(target)]).strip()
+            doc = json.loads(target.read_text())
+            s = doc["solver"]
+            row = {"set": name, "instance": inst, "exact_status": s["status"], "exact_model": s["model"],
+                   "exact_value": doc["expected_value"], "exact_bound": s["best_bound"],
+                   "lagrangian_bound": (s.get("lagrangian_bound") or {}).get("value"),
+                   "exact_seconds": s["times"]["solve_seconds"], "exact_build_seconds": s["times"]["build_seconds"],
+                   "exact_limit": a.exact_limit, "workers": a.workers, "hint_limit": a.hint_limit, "printed": printed}
+            best = max(doc["expected_value"], *(float(sm[inst]["value"]) for _, sm in solved.values()))
+            for limit, (_, sm) in solved.items():
+                r = sm[inst]
+                value = float(r["value"])
+                row[f"default_{limit:g}s"] = {"value": value, "bound": float(r["bound"]) if r.get("bound") else None,
+                                              "gap": float(r["gap"]) if r.get("gap") else None,
+                                              "pct_of_optimum" if s["status"] == "OPTIMAL" else "pct_of_best": 100 * value / best}
+            print(json.dumps(row), flush=True)
+            a.out.parent.mkdir(parents=True, exist_ok=True)
+            with a.out.open("a") as fh:
+                fh.write(json.dumps(row) + "\n")
+
+
+if __name__ == "__main__":
+    main()

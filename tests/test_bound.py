@@ -45,35 +45,43 @@ def test_bound_never_rises_with_more_iterations(tiny_pairs):
     assert np.all(runs[2] >= optima[:40] - 1e-9) and np.sum(runs[2] < runs[0] - 1e-9) > 20  # and it does fall
 
 
-def _plain_longest_path(prize, units, follows):
-    """Every path in start order (subsets, each consecutive pair an edge) within the labels."""
+def _plain_longest_path(prize, units, follows, cost):
+    """Every path in start order (subsets, each consecutive pair an edge) within the labels, each
+    edge's cost taken off."""
     import itertools
 
     w = len(prize)
     best = 0.0
     for r in range(1, w + 1):
         for subset in itertools.combinations(range(w), r):
-            if units[list(subset)].sum() > MEMORY_UNITS or any(not follows[a, b] for a, b in zip(subset, subset[1:])):
+            steps = list(zip(subset, subset[1:]))
+            if units[list(subset)].sum() > MEMORY_UNITS or any(not follows[a, b] for a, b in steps):
                 continue
-            best = max(best, float(prize[list(subset)].sum()))
+            best = max(best, float(prize[list(subset)].sum()) - sum(cost[a, b] for a, b in steps))
     return best
 
 
 def test_orbit_dp_equals_plain_enumeration():
+    """With and without edge costs (the priced slew energy): the value, and the path it reports
+    (its windows and each one's predecessor) is worth exactly that."""
     rng = np.random.default_rng(3)
     dp = jax.jit(jax.vmap(longest_path))
     with jax.enable_x64(True):
-        for _ in range(6):
+        for n in range(6):
             w = 8
             prize = rng.normal(0.5, 1.0, (20, w))
             units = rng.integers(0, 20, (20, w)).astype(np.int32)
             follows = np.triu(rng.random((20, w, w)) < 0.6, 1)
-            value, chosen = dp(jnp.asarray(prize), jnp.asarray(units), jnp.asarray(follows))
+            cost = rng.uniform(0.0, 0.8, (20, w, w)) if n % 2 else np.zeros((20, w, w))
+            value, chosen, before = dp(jnp.asarray(prize), jnp.asarray(units), jnp.asarray(follows), jnp.asarray(cost))
             for b in range(20):
-                want = _plain_longest_path(prize[b], units[b], follows[b])
+                want = _plain_longest_path(prize[b], units[b], follows[b], cost[b])
                 assert float(value[b]) == pytest.approx(want, abs=1e-9)
                 picked = np.flatnonzero(np.asarray(chosen[b]))
-                assert float(prize[b][picked].sum()) == pytest.approx(want, abs=1e-9)  # the path it reports
+                pred = np.asarray(before[b])[picked]
+                assert list(pred) == [-1] + list(picked[:-1])  # one path, in start order
+                worth = prize[b][picked].sum() - sum(cost[b][u, v] for u, v in zip(picked, picked[1:]))
+                assert float(worth) == pytest.approx(want, abs=1e-9)
 
 
 def test_dual_problem_orders_windows_and_keeps_every_feasible_pair(hand_instance):
@@ -155,3 +163,41 @@ def test_solve_writes_the_bound_and_a_gap_that_equals_the_files(tmp_path, capsys
     assert main(["solve", str(files[0]), "--out", str(out), *budget[:-5], "--bound-iterations", "0", "--devices", "1", "--quiet"]) == 0
     assert "bound" not in json.loads((out / f"{load_instance(files[0]).name}.schedule.json").read_text())["solver"]
     assert next(csv.DictReader(open(out / "summary.csv")))["gap"] == ""
+
+
+@pytest.mark.parametrize("improve", ["recreate", "orbits"])
+def test_gap_limit_stops_the_improvement_once_every_instance_is_within_it(tmp_path, improve):
+    """--gap-limit: the bound comes first (from greedy's schedules) and is the one written; the
+    improvement stops at the first check where every instance is within the limit, so it runs
+    fewer steps than the same solve without a limit, and every schedule's gap is within it. A
+    limit no schedule can reach (0.001 %) runs the full budget and says it was not met."""
+    import json
+
+    files = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[:2]
+    names = [load_instance(f).name for f in files]
+    budget = ["--simulations", "16", "--batch-rollouts", "32", "--recreate-lanes", "16", "--recreate-steps", "400",
+              "--improve-sweeps", "8", "--improve", improve, "--bound-iterations", "100", "--devices", "1", "--quiet"]
+
+    def solve(name: str, *extra: str) -> list[dict]:
+        assert main(["solve", *map(str, files), "--out", str(tmp_path / name), *budget, *extra]) == 0
+        return [json.loads((tmp_path / name / f"{n}.schedule.json").read_text())["solver"] for n in names]
+
+    def work(s: dict) -> int:
+        return s["improve"]["steps"] if improve == "recreate" else s["improve"]["sweeps"]
+
+    free, loose, tight = solve("free"), solve("loose", "--gap-limit", "5"), solve("tight", "--gap-limit", "0.001")
+    for f, lo, ti in zip(free, loose, tight):
+        assert lo["bound"]["gap"] <= 0.05 and lo["bound"]["within_gap_limit"] and lo["bound"]["gap_limit"] == 0.05
+        assert work(lo) < work(f)
+        assert not ti["bound"]["within_gap_limit"] and work(ti) == work(f)
+        assert lo["config"]["gap_limit"] == 5.0 and "gap_limit" not in f["bound"]
+
+
+def test_gap_limit_needs_a_bound_and_a_percentage(tmp_path, capsys):
+    file = str(sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[0])
+    for bad in (["--gap-limit", "0"], ["--gap-limit", "-1"], ["--gap-limit", "101"], ["--gap-limit", "nan"],
+                ["--gap-limit", "1", "--bound-iterations", "0"]):
+        assert main(["solve", file, "--out", str(tmp_path / "x"), *bad]) == 2
+        err = capsys.readouterr().err
+        assert "--gap-limit" in err and len(err.strip().splitlines()) == 1, err
+        assert not (tmp_path / "x").exists()

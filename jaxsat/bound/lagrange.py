@@ -6,7 +6,8 @@ prices
 
     L = sum_i max_{S subset of task i's windows} [w_i (1 - prod_{v in S} (1 - p_v)) - sum_{v in S} lambda_v]
       + sum_k [mu_k M_k + nu_k E_k + max over orbit-k paths within its memory labels of
-               sum_{v on the path} (lambda_v - mu_k m_v - nu_k e_v)]            (one DP per orbit)
+               sum_{v on the path} (lambda_v - mu_k m_v - nu_k e_v) - sum_{u -> v on the path} nu_k rho_uv]
+                                                                                 (one DP per orbit)
 
 is >= the value of every feasible schedule (weak duality: s = x satisfies every tie, and a feasible
 schedule meets every relaxed budget). A price lambda_v is a window's marginal value given the
@@ -22,14 +23,16 @@ capacity) and the DP keeps the best path per memory used; memory is priced too (
 recovers what the rounding gives away. Where an orbit has agile windows (latest
 start > start), or windows with equal starts that may follow each other, the visiting order is
 not the start order: that orbit's term drops the sequencing
-(any subset within the memory labels; still a relaxation, looser). Energy is priced (nu_k), with
-slew energy dropped (slew >= 0, so every feasible schedule meets the weaker budget). p = 1 is
+(any subset within the memory labels; still a relaxation, looser). Energy is priced (nu_k),
+observation and slew energy alike: on a sequenced orbit the DP's edge u -> v costs nu_k rho_uv, the
+slew of that very step; an unsequenced orbit drops the slew (slew >= 0, so every feasible schedule
+meets the weaker budget). p = 1 is
 capped at 1 - EPS and the bound raised by sum_i w_i EPS to stay valid; the budgets include the
 checker's tolerance (numerics.py).
 
 The prices start at the windows' marginal values in a given schedule (w_i p_v times the chance
 that the task's other observations fail) and are lowered by projected subgradient steps (Polyak's
-step toward a known schedule's value, halved when the bound stalls); every iterate is a valid
+step toward a known schedule's value, halved when the bound stalls for PATIENCE steps); every iterate is a valid
 bound, and the lowest is kept. The dual step is JAX in float64: every orbit and task of every
 instance in one vmapped call, compiled once per shape.
 """
@@ -55,6 +58,9 @@ EPS = 1e-12  # p is capped at 1 - EPS
 PAD = 8
 EXACT_WINDOWS = 10  # a task with at most this many windows gets its exact term (2^R subsets)
 MEMORY_UNITS = 48  # memory labels per orbit: needs rounded down to 1/48 of the capacity
+# Steps without a lower bound before the step size halves. Measured on 9-40 (10 files, 300 steps
+# from the 10 s schedules): mean gap 1.02 % at 5, 0.97 % at 10, 0.94 % at 20, 0.98 % at 30.
+PATIENCE = 20
 
 
 @chex.dataclass(frozen=True)
@@ -72,7 +78,8 @@ class DualProblem:
     units: chex.Array  # [M, W] int32, memory need in labels (rounded down)
     memory: chex.Array  # [M, W] float64, memory need (priced by mu, beside the labels)
     memory_capacity: chex.Array  # [M] float64
-    energy: chex.Array  # [M, W] float64, observation energy (slew dropped)
+    energy: chex.Array  # [M, W] float64, observation energy
+    slew: chex.Array  # [M, W, W] float64, slew energy u -> v (start order; 0 on unsequenced orbits)
     valid: chex.Array  # [M, W] bool
     follows: chex.Array  # [M, W, W] bool, follows[k, u, v]: v may be observed right after u (u before v in start order)
     sequenced: chex.Array  # [M] bool, the orbit's term keeps the order (no agile window)
@@ -106,6 +113,7 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None)
     memory = np.zeros((m_pad, w_pad))
     valid = np.zeros((m_pad, w_pad), bool)
     follows = np.zeros((m_pad, w_pad, w_pad), bool)
+    slew = np.zeros((m_pad, w_pad, w_pad))
     sequenced = np.ones(m_pad, bool)
     capacity = np.zeros((2, m_pad))
     slots: list[list[int]] = [[] for _ in range(n_pad)]
@@ -139,6 +147,8 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None)
         sequenced[k] = not agile
         later = np.triu(np.ones((w, w), bool), 1)
         follows[k, :w, :w] = later if agile else later & fits
+        if not agile:
+            slew[k, :w, :w] = o.slew_energy[np.ix_(order, order)]
     task_windows = np.zeros((n_pad, r_pad), np.int32)
     task_slots = np.zeros((n_pad, r_pad), bool)
     for i, flat in enumerate(slots):
@@ -152,14 +162,17 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None)
     flat_p = p.reshape(-1)
     return DualProblem(profit=profit, task_windows=task_windows, task_slots=task_slots, exact=exact, subsets=subsets,
                        a=-np.log1p(-flat_p), log_miss=np.log1p(-flat_p), units=units, memory=memory, energy=energy,
-                       valid=valid, follows=follows, sequenced=sequenced, memory_capacity=capacity[0], energy_capacity=capacity[1],
+                       slew=slew, valid=valid, follows=follows, sequenced=sequenced, memory_capacity=capacity[0], energy_capacity=capacity[1],
                        slack=np.float64(float(inst.profit.sum()) * EPS))
 
 
-def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array) -> tuple[chex.Array, chex.Array]:
-    """(value, [W] bool chosen) of the best path over windows in start order using at most
-    MEMORY_UNITS memory labels; a path may be empty. prize: [W] (-inf for padding), units: [W],
-    follows: [W, W] (u -> v). best[v, c]: the best path ending at v using at most c labels."""
+def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost: chex.Array | None = None
+                 ) -> tuple[chex.Array, chex.Array, chex.Array]:
+    """(value, [W] bool chosen, [W] int32 predecessor on the path or -1) of the best path over
+    windows in start order using at most MEMORY_UNITS memory labels; a path may be empty.
+    prize: [W] (-inf for padding), units: [W], follows: [W, W] (u -> v), cost: [W, W] taken off
+    for each edge u -> v on the path (default none). best[v, c]: the best path ending at v using
+    at most c labels."""
     w, cap = prize.shape[0], MEMORY_UNITS + 1
     levels = jnp.arange(cap, dtype=jnp.int32)
 
@@ -168,7 +181,8 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array) -> t
         before = levels - units[v]  # labels left for the path before v
         fits = before >= 0
         shifted = jnp.where(fits[None, :], best[:, jnp.maximum(before, 0)], -jnp.inf)  # [W, C]
-        into = jnp.where(follows[:, v][:, None], shifted, -jnp.inf)
+        edge = shifted if cost is None else shifted - cost[:, v][:, None]
+        into = jnp.where(follows[:, v][:, None], edge, -jnp.inf)
         u = jnp.argmax(into, axis=0).astype(jnp.int32)  # [C]
         came = jnp.take_along_axis(into, u[None, :], axis=0)[0]
         value = jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)
@@ -182,12 +196,14 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array) -> t
     value = jnp.maximum(best[end, -1], 0.0)
 
     def back(carry):
-        node, level, chosen = carry
-        return pred[node, level], level - units[node], chosen.at[node].set(True)
+        node, level, chosen, before = carry
+        u = pred[node, level]
+        return u, level - units[node], chosen.at[node].set(True), before.at[node].set(u)
 
-    first = (jnp.where(best[end, -1] > 0.0, end, jnp.int32(-1)), jnp.int32(cap - 1), jnp.zeros(w, bool))
-    _, _, chosen = jax.lax.while_loop(lambda c: c[0] >= 0, back, first)
-    return value, chosen
+    first = (jnp.where(best[end, -1] > 0.0, end, jnp.int32(-1)), jnp.int32(cap - 1), jnp.zeros(w, bool),
+             jnp.full(w, -1, jnp.int32))
+    _, _, chosen, before = jax.lax.while_loop(lambda c: c[0] >= 0, back, first)
+    return value, chosen, before
 
 
 def _exact_task(w, lam, log_miss, slots, subsets):
@@ -234,13 +250,16 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
 
     prize = lam.reshape(m, w) - mu[:, None] * problem.memory - nu[:, None] * problem.energy
     prize = jnp.where(problem.valid, prize, -jnp.inf)
-    value, chosen = jax.vmap(longest_path)(prize, problem.units, problem.follows)
+    value, chosen, before = jax.vmap(longest_path)(prize, problem.units, problem.follows, nu[:, None, None] * problem.slew)
     orbits = jnp.sum(value + mu * problem.memory_capacity + nu * problem.energy_capacity)
 
     x = chosen.astype(prize.dtype)
+    # the slew of each chosen window's step from its predecessor (0 for a path's first window)
+    step = jnp.take_along_axis(problem.slew, jnp.maximum(before, 0)[:, None, :], axis=1)[:, 0, :]  # [M, W]: slew[k, before[v], v]
+    slewed = jnp.sum(jnp.where(before >= 0, step, 0.0), axis=1)
     g_lam = x.reshape(-1) - owned
     g_mu = problem.memory_capacity - jnp.sum(x * problem.memory, axis=1)
-    g_nu = problem.energy_capacity - jnp.sum(x * problem.energy, axis=1)
+    g_nu = problem.energy_capacity - jnp.sum(x * problem.energy, axis=1) - slewed
     return tasks + orbits + problem.slack, g_lam, g_mu, g_nu
 
 
@@ -255,8 +274,8 @@ def _descend(problems: DualProblem, lam, mu, nu, target, theta, best, steps: int
             improved = value < best - 1e-9 * jnp.maximum(1.0, jnp.abs(best))
             best = jnp.minimum(best, value)
             stall = jnp.where(improved, 0, stall + 1)
-            theta = jnp.where(stall >= 5, theta / 2, theta)
-            stall = jnp.where(stall >= 5, 0, stall)
+            theta = jnp.where(stall >= PATIENCE, theta / 2, theta)
+            stall = jnp.where(stall >= PATIENCE, 0, stall)
             # Budget prices are scaled per unit of capacity, so every coordinate is of order 1.
             m_scale = jnp.maximum(problem.memory_capacity, 1e-9)
             e_scale = jnp.maximum(problem.energy_capacity, 1e-9)

@@ -21,9 +21,11 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from .baselines.greedy import greedy_until
 from .bound import lagrangian_bounds
+from .check import expected_value
 from .engine import Solver, SolveResult
 from .improve import orbit_ascent, recreate_pass
 from .instance import Instance
@@ -42,15 +44,48 @@ WINNER = {"recreate": "recreate", "orbits": "ascent"}
 
 def solve_instances(instances: Sequence[Instance], settings: Settings, progress=None) -> list[SolveResult]:
     """Checked results in input order, each with its upper bound and gap (`bound_iterations` > 0;
-    under a time limit the bound's share, BOUND_SHARE of it, comes out of the search's time)."""
+    under a time limit the bound's share, BOUND_SHARE of it, comes out of the search's time).
+
+    With `gap_limit` the bound comes first, from the warm start's schedules, and the improvement
+    pass stops once every instance's value is within the limit of its bound (checked between
+    chunks); that bound is the one written. Otherwise the bound comes last, aimed at the final
+    schedules' values (a little tighter for the same iterations)."""
     limit = settings.time_limit
     reserve = BOUND_SHARE * limit if limit is not None and settings.bound_iterations > 0 else None
-    results = _search(instances, settings, None if limit is None else limit - (reserve or 0.0), progress)
-    return _with_bounds(results, settings, reserve) if settings.bound_iterations > 0 else results
+    search_limit = None if limit is None else limit - (reserve or 0.0)
+    warm = _warm_start(instances, settings, search_limit)
+    if settings.gap_limit is None:
+        results = _search(instances, settings, search_limit, progress, warm)
+        return _with_bounds(results, settings, reserve) if settings.bound_iterations > 0 else results
+    starts = warm.windows if settings.warm_start == "greedy" else [[[] for _ in inst.orbits] for inst in instances]
+    early = _bounds(instances, starts, [expected_value(inst, w) for inst, w in zip(instances, starts)], settings, reserve)
+    targets = [(1.0 - settings.gap_limit / 100.0) * b.bound for b in early]
+    return _attach_bounds(_search(instances, settings, search_limit, progress, warm, targets), early, settings)
 
 
-def _search(instances: Sequence[Instance], settings: Settings, limit: float | None, progress) -> list[SolveResult]:
-    """The stages of the module doc under `limit` seconds."""
+@dataclass
+class WarmStart:
+    windows: list  # per instance, greedy's window sequences (None without a warm start)
+    complete: list  # per instance, whether greedy finished before its deadline
+    seconds: float  # wall time of the whole stage
+
+
+def _warm_start(instances: Sequence[Instance], settings: Settings, limit: float | None) -> WarmStart:
+    """Stage 1: greedy insertion per instance (none with `warm_start = "none"`); with a limit, each
+    instance's greedy may use its share of WARM_START_SHARE of it."""
+    t0 = time.perf_counter()
+    windows, complete = [None] * len(instances), [None] * len(instances)
+    if settings.warm_start == "greedy":
+        for i, inst in enumerate(instances):
+            deadline = None if limit is None else time.perf_counter() + limit * WARM_START_SHARE / len(instances)
+            windows[i], complete[i] = greedy_until(inst, deadline)
+    return WarmStart(windows, complete, time.perf_counter() - t0)
+
+
+def _search(instances: Sequence[Instance], settings: Settings, limit: float | None, progress, warm_start: WarmStart,
+            targets: Sequence[float] | None = None) -> list[SolveResult]:
+    """The stages of the module doc under `limit` seconds (the warm start's included); the
+    improvement pass stops once every instance reaches its `targets` value."""
     devices = resolve_devices(settings.devices)
     solver = Solver(settings.search_config(), seed=settings.seed, devices=devices)
     warm = settings.warm_start == "greedy"
@@ -58,13 +93,7 @@ def _search(instances: Sequence[Instance], settings: Settings, limit: float | No
     if not warm and not improve:
         return solver.solve(instances) if limit is None else solver.solve_timed(instances, limit, progress)
 
-    t0 = time.perf_counter()
-    greedy, complete = [None] * len(instances), [None] * len(instances)
-    for i, inst in enumerate(instances if warm else []):
-        # With a limit, each instance's greedy may use its share of WARM_START_SHARE of it.
-        deadline = None if limit is None else time.perf_counter() + limit * WARM_START_SHARE / len(instances)
-        greedy[i], complete[i] = greedy_until(inst, deadline)
-    greedy_seconds = time.perf_counter() - t0
+    greedy, complete, greedy_seconds = warm_start.windows, warm_start.complete, warm_start.seconds
     left = None if limit is None else max(0.0, limit - greedy_seconds)
     if left is None:
         searched = solver.solve(instances)
@@ -85,7 +114,8 @@ def _search(instances: Sequence[Instance], settings: Settings, limit: float | No
     improved = None
     if improve:
         spent = greedy_seconds + sum(r.seconds for r in searched)
-        improved = _improve(instances, starts, settings, devices, None if limit is None else max(0.0, limit - spent), progress)
+        improved = _improve(instances, starts, settings, devices, None if limit is None else max(0.0, limit - spent), progress,
+                            targets)
 
     results = []
     for i, (inst, r) in enumerate(zip(instances, searched)):
@@ -116,30 +146,41 @@ def _search(instances: Sequence[Instance], settings: Settings, limit: float | No
     return results
 
 
-def _improve(instances, starts, settings: Settings, devices: int, time_limit: float | None, progress):
+def _improve(instances, starts, settings: Settings, devices: int, time_limit: float | None, progress, targets=None):
     """The improvement pass `settings.improve` from `starts`: per instance a result with windows,
     value, start_value, seconds, compile_seconds, rollouts and details()."""
     if settings.improve == "recreate":
         steps = settings.recreate_steps if time_limit is None else 2**31 - 1  # with a limit: until the time is spent
         return recreate_pass(instances, starts, settings.recreate_lanes, steps, settings.seed,
                              time_limit, devices, settings.recreate_completion, settings.recreate_tolerance,
-                             settings.recreate_orbits, settings.recreate_chains, progress)
+                             settings.recreate_orbits, settings.recreate_chains, progress, targets)
     return orbit_ascent(instances, starts, settings.improve_config(), seed=settings.seed, devices=devices,
                         max_sweeps=settings.improve_sweeps if time_limit is None else 1_000_000, time_limit=time_limit,
-                        progress=progress)
+                        progress=progress, targets=targets)
 
 
 def _with_bounds(results: list[SolveResult], settings: Settings, time_limit: float | None) -> list[SolveResult]:
-    """Each result with the Lagrangian upper bound of its instance and the gap 1 - value / bound in
-    its solver block ("bound"), all instances in one batched call, started from the final
+    """Each result with the Lagrangian upper bound of its instance, started from the final
     schedules' marginal values and aimed at their values; `time_limit` caps its seconds."""
     windows = [[[o["window"] for o in seq] for seq in r.document["orbits"]] for r in results]
-    bounds = lagrangian_bounds([r.instance for r in results], [r.report.value for r in results], settings.bound_iterations,
-                               chunk=10 if time_limit is not None else 50, time_limit=time_limit, starts=windows)
+    bounds = _bounds([r.instance for r in results], windows, [r.report.value for r in results], settings, time_limit)
+    return _attach_bounds(results, bounds, settings)
+
+
+def _bounds(instances, starts, values, settings: Settings, time_limit: float | None):
+    """The Lagrangian bounds of `instances`, all in one batched call, from `starts` (window sequences)."""
+    return lagrangian_bounds(instances, values, settings.bound_iterations, chunk=10 if time_limit is not None else 50,
+                             time_limit=time_limit, starts=starts)
+
+
+def _attach_bounds(results: list[SolveResult], bounds, settings: Settings) -> list[SolveResult]:
+    """Each result with its bound and the gap 1 - value / bound in its solver block ("bound")."""
     out = []
     for r, b in zip(results, bounds):
         gap = 1.0 - r.report.value / b.bound if b.bound > 0 else 0.0
         block = {"method": "lagrange", "value": b.bound, "gap": gap, "iterations": b.iterations}
+        if settings.gap_limit is not None:  # the bound came first, from the warm start; was the limit met?
+            block.update(gap_limit=settings.gap_limit / 100.0, within_gap_limit=bool(gap <= settings.gap_limit / 100.0))
         # The limit the user gave (the search's own share stays in search_time_limit).
         limits = {"search_time_limit": r.info.details.get("search_time_limit", r.info.details.get("time_limit")),
                   "time_limit": settings.time_limit}

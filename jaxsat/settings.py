@@ -113,6 +113,9 @@ class Settings:
     time_limit: float | None = _setting(None, Rule(float, positive=True, nullable=True, help=(
         "search time for the whole call (all files, all stages; compile excluded): the search runs in chunks "
         "and the best checked schedule so far is kept; --simulations is then the main tree's capacity")))
+    gap_limit: float | None = _setting(None, Rule(float, positive=True, nullable=True, maximum=100.0, help=(
+        "percent: stop improving once every instance's value is within this gap of its upper bound "
+        "(the bound is then computed first, from greedy's schedule; needs --bound-iterations > 0)")))
     devices: int | None = _setting(None, Rule(int, minimum=1, nullable=True, help=(
         "XLA devices (default: one host device per CPU core, or every local GPU); the same seed gives the same "
         "schedules on any number")))
@@ -126,6 +129,8 @@ class Settings:
                 object.__setattr__(self, f.name, f.metadata["rule"].check(getattr(self, f.name)))
             except ValueError as e:
                 raise InputError("settings", f.name, str(e)) from None
+        if self.gap_limit is not None and self.bound_iterations == 0:
+            raise InputError("settings", "gap_limit", "needs a bound: bound_iterations must be > 0")
 
     # -- building ------------------------------------------------------------------------------
 
@@ -141,7 +146,10 @@ class Settings:
                 out[key] = RULES[key].check(value)
             except ValueError as e:
                 raise error(key, str(e)) from None
-        return dataclasses.replace(base or cls(), **out)
+        try:
+            return dataclasses.replace(base or cls(), **out)
+        except InputError as e:  # a rule between settings (__post_init__): named where it came from
+            raise error(e.path, e.message) from None
 
     @classmethod
     def from_file(cls, path: str | Path, base: Settings | None = None) -> Settings:

@@ -114,11 +114,13 @@ def orbit_ascent(
     time_limit: float | None = None,
     progress=None,
     devices: int = 1,
+    targets: Sequence[float] | None = None,
 ) -> list[AscentResult]:
     """Improve each instance's schedule `starts[i]` (window sequences per orbit) by orbit ascent.
 
     `config` is the one-orbit search's. `time_limit`: seconds for the whole pass, compile time
-    excluded (None: `max_sweeps` sweeps, deterministic for a fixed seed)."""
+    excluded (None: `max_sweeps` sweeps, deterministic for a fixed seed). `targets`: stop before a
+    sweep once every instance's best value reaches its target."""
     t0, cpu0 = time.perf_counter(), time.process_time()
     compile_seconds = 0.0
 
@@ -151,6 +153,8 @@ def orbit_ascent(
     for sweep in range(max_sweeps):
         if remaining() <= 0:
             break
+        if targets is not None and all(max(v, b[0]) >= t for v, b, t in zip(values, best, targets)):
+            break  # every instance within its target (solve's --gap-limit)
         for a in range(len(instances)):
             if idle[a] >= 2:  # a local optimum: remember it; try a joint move of two orbits, else restart
                 if values[a] > best[a][0]:

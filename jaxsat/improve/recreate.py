@@ -27,6 +27,9 @@ from ..parallel.layout import choose_layout, pad_rows
 from ..problem import group_by_bucket, pad_instance, stack_problems
 from ..schedule import realize
 
+# Steps between two reads of the best values when a target may stop the pass without a time limit.
+TARGET_CHUNK = 25
+
 
 @dataclass
 class RecreateResult:
@@ -74,12 +77,16 @@ def recreate_pass(
     orbits_per_move: int = 1,
     chains: int = 1,
     progress=None,
+    targets: Sequence[float] | None = None,
 ) -> list[RecreateResult]:
     """Improve each `starts[i]` (window sequences per orbit). Without `time_limit`: `steps` steps
     per instance; with it: until the seconds are spent (each bucket its share by instance count),
     at most `steps` steps. Each instance runs `chains` independent chains from its start (own
     keys; the best is kept): rows of the batch like instances, so one instance keeps several
-    devices busy without a collective per step, and the result is the same on any device count."""
+    devices busy without a collective per step, and the result is the same on any device count.
+    `targets`: a bucket stops once each of its instances' best value reaches its target (read
+    between chunks; without a time limit the chunks are TARGET_CHUNK steps, so the steps run are
+    a multiple of it and the same for the same seed)."""
     results: list = [None] * len(instances)
     groups = group_by_bucket(instances)
     spent, left = 0.0, len(instances)
@@ -97,7 +104,8 @@ def recreate_pass(
         states = compiled.init(problems, schedules, jnp.float32(tolerance))
         # The tolerance cools over the planned steps: `steps`, or under a limit the steps done so
         # far plus those the remaining time is expected to fit (re-estimated after every chunk).
-        done, chunk, horizon = 0, (steps if share is None else 1), steps
+        done, chunk, horizon = 0, (1 if share is not None else steps if targets is None else TARGET_CHUNK), steps
+        goal = None if targets is None else np.array([targets[i] for i in members])
         while done < steps:
             stop = min(steps, done + chunk)
             tc = time.perf_counter()
@@ -105,15 +113,20 @@ def recreate_pass(
             now = time.perf_counter()
             per_step = (now - tc) / (stop - done)
             done = stop
-            if progress is not None:
+            if progress is not None or goal is not None:
                 best = np.asarray(states.best_value)[: len(members) * chains].reshape(len(members), chains).max(axis=1)
+            if progress is not None:
                 progress(stage="recreate", steps=done, best=float(best.mean()), elapsed=spent + now - t0)
+            if goal is not None and np.all(best >= goal):
+                break
             if share is not None:
                 remaining = t0 + share - now
                 if remaining <= 0:
                     break
                 horizon = int(min(steps, done + remaining / max(per_step, 1e-9)))
                 chunk = next_chunk(remaining, per_step)
+            elif goal is not None:
+                chunk = TARGET_CHUNK
         seconds = time.perf_counter() - t0
         busy = (time.process_time() - cpu0) / max(seconds, 1e-9)
         spent += seconds

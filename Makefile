@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: solve test test-all lint bench-bound bench-recreate bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
+.PHONY: solve test test-all lint bench-bound bench-exact bench-recreate bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -57,6 +57,11 @@ bench-c-bar: $(STAMP)
 ## 1 and 2 devices (docs/BENCHMARKS.md §8): about 70 min on 2 cores.
 bench-recreate: $(STAMP)
 	mkdir -p results && scripts/bench-recreate.sh results/recreate
+
+## Proven optima of 9-40..9-60 (exact, flow model, hinted with the 10 s default) and the default's share of them at 2, 10, 60 s (docs/RESULTS.md "Proven optima"): about 80 min.
+bench-exact: $(STAMP)
+	mkdir -p results && $(BIN)/python scripts/bench_exact.py --sets 9-40 9-50 9-60 --limits 2 10 60 --exact-limit 60 --workers 2 \
+		--out results/exact.jsonl
 
 ## The bound's gap on 9-40..9-60 and generated 21-120, 42-120, 15-300 at 10 s per instance (docs/RESULTS.md "Upper bounds"): about 15 min.
 bench-bound: $(STAMP)

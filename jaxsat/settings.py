@@ -98,6 +98,9 @@ class Settings:
     recreate_orbits: int = _setting(1, Rule(int, minimum=1, maximum=2, help=(
         "orbits each recreate move rebuilds: 1, or 2 (the second sees the first's new observations, so a task can "
         "move between orbits in one move)")))
+    recreate_every_orbit: bool = _setting(False, Rule(bool, help=(
+        "recreate pass: where lanes improve several orbits in one step, apply the best move of each at once "
+        "(kept when the combination, re-valued, beats the best single move)")))
     recreate_tolerance: float = _setting(0.01, Rule(float, minimum=0, limit=1, limit_text="1 (exclusive)", help=(
         "the recreate pass may walk to schedules within this share of its best value to leave a local optimum; "
         "the share cools linearly to 0 over the pass")))

@@ -43,6 +43,19 @@ def test_flow_model_equals_brute_force_on_fixed_windows():
         assert check_schedule(inst, r.document).feasible
 
 
+@pytest.mark.parametrize("scale", [1e-8, 1e12])
+def test_flow_model_proves_the_optimum_at_any_profit_scale(scale):
+    """Profits of 1e-8 or 1e12 (the objective is solved in units of the largest profit): still the
+    brute-force optimum, OPTIMAL, on fixed-window instances."""
+    rng = np.random.default_rng(5)
+    for n in range(4):
+        inst = random_tiny_instance(rng, f"scaled-{n}", agile=False)
+        inst = dataclasses.replace(inst, profit=inst.profit * scale)
+        r = solve_exact(inst, time_limit=20.0, model_kind="flow")
+        want = brute_force_optimum(inst)
+        assert r.status == "OPTIMAL" and r.value == pytest.approx(want, rel=1e-9, abs=0.0) and want > 0, inst.name
+
+
 def test_flow_arcs_follow_the_checker_and_refuse_slack_and_cycles():
     from jaxsat.baselines.exact import flow_arcs
     from jaxsat.schedule import realize_orbit
@@ -73,6 +86,9 @@ def test_auto_picks_the_flow_model_and_deterministic_skips_it():
     inst = generate_instance("9-20", 0, 0)
     r = solve_exact(inst, time_limit=30.0)
     assert r.model == "flow" and r.status == "OPTIMAL" and r.document["solver"]["mip_solver"].startswith("SCIP")
+    two = solve_exact(inst, time_limit=30.0, workers=2)  # a portfolio of two SCIP processes
+    assert two.status == "OPTIMAL" and two.value == pytest.approx(r.value, abs=1e-9)
+    assert two.document["solver"]["workers"] == 2 and two.document["solver"]["winning_seed"] in (0, 1)
     d = solve_exact(inst, time_limit=0.5, deterministic=True)
     assert d.model == "sets" and d.value <= r.value + 1e-9
     with pytest.raises(ValueError, match="deterministic"):

@@ -92,16 +92,28 @@ def test_dual_problem_orders_windows_and_keeps_every_feasible_pair(hand_instance
     assert int(np.asarray(d.units).max()) <= MEMORY_UNITS
 
 
-def test_bound_at_least_the_proven_optimum():
+def test_bound_at_least_every_proven_optimum_shipped():
+    """data/optima.json holds the optima `jaxsat exact` proved on the shipped sets
+    (scripts/prove_optima.py); the bound is never below one of them, and the 9-10 ones are proved
+    again here (the flow model, well under a second each) so the file cannot drift."""
     pytest.importorskip("ortools")
+    import json
+
     from jaxsat.baselines.exact import solve_exact
 
-    files = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[:3]
-    insts = [load_instance(f) for f in files]
-    for inst, r in zip(insts, lagrangian_bounds(insts, iterations=100)):
-        exact = solve_exact(inst, time_limit=30, workers=1)
-        assert exact.status == "OPTIMAL"
-        assert r.bound >= exact.value - 1e-6, inst.name
+    optima = json.loads((ROOT / "data" / "optima.json").read_text())["optima"]
+    assert len(optima) >= 40
+    by_set: dict[str, list[str]] = {}
+    for name, row in optima.items():
+        by_set.setdefault(row["set"], []).append(name)
+    for set_name, names in sorted(by_set.items()):
+        insts = [load_instance(ROOT / "data" / "sets" / set_name / f"{n}.json") for n in names]
+        for inst, r in zip(insts, lagrangian_bounds(insts, [optima[n]["value"] for n in names], iterations=60)):
+            assert r.bound >= optima[inst.name]["value"] - 1e-6, inst.name
+        if set_name == "9-10":
+            for inst in insts:
+                exact = solve_exact(inst, time_limit=30)
+                assert exact.status == "OPTIMAL" and exact.value == pytest.approx(optima[inst.name]["value"], abs=1e-9)
 
 
 def test_bound_command(tmp_path, capsys):

@@ -110,6 +110,42 @@ def test_every_candidate_is_feasible_and_valued_as_the_checker_does(cases, orbit
     assert moved > 100  # the moves do change schedules
 
 
+def test_every_orbit_combination_applies_each_orbits_best_improving_lane(cases):
+    """combine == a plain loop: per orbit, the first lane of highest value among the improving ones
+    on that orbit, spliced into that orbit alone (NumPy); the combined schedule is feasible in
+    float64. And a pass with every-orbit acceptance never ends below its start, and reaches the
+    brute-force optimum from empty schedules as often as the plain one."""
+    combined = 0
+    for case, (inst, greedy) in enumerate(cases):
+        windows = greedy if case % 2 else [[] for _ in inst.orbits]  # from empty, most orbits can improve
+        problem, schedule, _, found = _lanes(inst, windows, "random", lanes=32, seed=300 + case)
+        value = expected_value(inst, windows)
+        improving = found.value > value + 1e-6
+        joint, changed = jax.jit(rc.combine)(schedule, jax.tree.map(jnp.asarray, found), jnp.asarray(improving))
+        want = [list(s) for s in windows]
+        touched = 0
+        for k in range(inst.num_orbits):
+            lanes = [b for b in range(32) if improving[b] and found.move.orbit[b, 0] == k]
+            if not lanes:
+                continue
+            top = max(found.value[b] for b in lanes)
+            b = next(b for b in lanes if found.value[b] == top)
+            cut, resume, count = int(found.move.cut[b, 0]), int(found.move.resume[b, 0]), int(found.count[b, 0])
+            want[k] = want[k][:cut] + found.segment[b, 0, :count].tolist() + want[k][resume:]
+            touched += 1
+        seq, length = np.asarray(joint.seq), np.asarray(joint.length)
+        assert [seq[k, : length[k]].tolist() for k in range(inst.num_orbits)] == want, inst.name
+        assert int(changed) == touched
+        assert realize(inst, want).repaired == 0
+        combined += touched > 1
+    assert combined >= 8  # several orbits improved in one step (measured: 10 of the 40)
+    instances = [inst for inst, _ in cases]
+    starts = [w for _, w in cases]
+    every = recreate_pass(instances, starts, lanes=16, steps=30, seed=2, every_orbit=True)
+    for inst, start, r in zip(instances, starts, every):
+        assert r.value >= expected_value(inst, start) and r.value == expected_value(inst, r.windows)
+
+
 @pytest.fixture(scope="module")
 def optima(cases):
     return np.array([brute_force_optimum(inst) for inst, _ in cases])

@@ -45,7 +45,11 @@ reproducible. A solve stopped by a wall-clock limit may stop at a different poin
 `deterministic=True` the limit counts CP-SAT's deterministic time instead, and the same seed and
 inputs give the same schedule (here 60 deterministic units took 180-210 wall seconds on 9-20).
 SCIP is deterministic given its seed (`randomization/randomseedshift`) but has no deterministic
-time limit: "auto" with `deterministic` skips the flow model.
+time limit: "auto" with `deterministic` skips the flow model. With `workers` > 1 the flow model
+runs that many SCIP processes (seeds seed, seed + 1, ...) and takes the first proof: the proven
+value is reproducible, but among optima of equal value the schedule is whichever run finished
+first. SCIP's limit is `time_limit` less each process' model building; starting the processes
+(about 1.5 s of imports) comes on top.
 """
 
 from __future__ import annotations
@@ -106,11 +110,16 @@ class ExactResult:
         note = f" (relaxed objective for {len(self.relaxed_tasks)} tasks: bound only)" if self.relaxed_tasks else ""
         if self.status == "UNKNOWN":
             note += f"; no solution within {time_limit:g} s: the schedule written is empty"
-        bound = f"{self.bound:.6f}" if self.bound == self.bound else "none"
+        bound = _number(self.bound) if self.bound == self.bound else "none"
         solver = "SCIP" if self.model == "flow" else "CP-SAT"
-        beside = f", Lagrangian bound {lagrangian['value']:.6f}" if lagrangian else ""
-        return [f"{name}: status {self.status}, value {self.value:.6f}, best bound {bound}{beside}, {self.seconds:.2f} s, "
+        beside = f", Lagrangian bound {_number(lagrangian['value'])}" if lagrangian else ""
+        return [f"{name}: status {self.status}, value {_number(self.value)}, best bound {bound}{beside}, {self.seconds:.2f} s, "
                 f"{self.model} model ({solver}){note}"]
+
+
+def _number(v: float) -> str:
+    """Six decimals, or six significant digits for values too small to show that way (1e-8 profits)."""
+    return f"{v:.6f}" if v == 0 or abs(v) >= 1e-3 else f"{v:.6g}"
 
 
 def solve_exact(
@@ -143,7 +152,7 @@ def solve_exact(
     if model_kind == "flow" or (model_kind == "auto" and not deterministic):
         arcs = [flow_arcs(o) for o in inst.orbits]
         if all(a is not None for a in arcs):
-            return _solve_flow(inst, arcs, time_limit, seed, max_subset_orbits, hint, t_build, details or {})
+            return _solve_flow(inst, arcs, time_limit, seed, workers, max_subset_orbits, hint, t_build, details or {})
         if model_kind == "flow":
             raise ValueError(f"{inst.name}: the flow model needs fixed windows (no slack) in every orbit; use the circuit model")
     window_sets = None
@@ -319,10 +328,90 @@ def flow_arcs(o) -> list[tuple[int, int]] | None:
     return [(int(a), int(b)) for a, b in zip(*np.nonzero(follows))]
 
 
-def _solve_flow(inst, arcs_of, time_limit, seed, max_subset_orbits, hint, t_build, extra: dict) -> ExactResult:
-    """The flow model (module doc), solved by SCIP through OR-Tools' linear solver wrapper."""
+def _solve_flow(inst, arcs_of, time_limit, seed, workers, max_subset_orbits, hint, t_build, extra: dict) -> ExactResult:
+    """The flow model (module doc), solved by SCIP through OR-Tools' linear solver wrapper; with
+    `workers` > 1, a portfolio: that many SCIP runs in their own processes (seeds seed, seed + 1,
+    ...), the first to prove the optimum wins; otherwise the best solution found and the lowest
+    bound (every run's bound is valid)."""
+    build_seconds = time.perf_counter() - t_build
+    t0 = time.perf_counter()
+    args = (inst, arcs_of, time_limit, max_subset_orbits, hint)
+    runs = [_flow_run(*args, seed)] if workers == 1 else _portfolio(args, [seed + r for r in range(workers)], time_limit)
+    seconds = time.perf_counter() - t0
+    proved = [r for r in runs if r["status"] == "OPTIMAL"]
+    solved = [r for r in runs if r["windows"] is not None]
+    best = proved[0] if proved else max(solved, key=lambda r: r["objective"]) if solved else runs[0]
+    status = best["status"]
+    bounds = [r["bound"] for r in solved]
+    bound = best["bound"] if proved else min(bounds) if bounds else float("nan")
+    windows = best["windows"] if best["windows"] is not None else [[] for _ in inst.orbits]
+    relaxed = best["relaxed"]
+    if status == "OPTIMAL":
+        plan = realize(inst, windows)
+        value = expected_value(inst, [[j for j, _ in seq] for seq in plan.orbits])
+        scale = max(abs(value), float(np.max(inst.profit, initial=0.0)))
+        if relaxed or plan.repaired or abs(value - best["objective"]) > 1e-6 * scale:
+            status = "FEASIBLE"  # a relaxed objective, or a solution the checker had to repair: not a proof
+    details = {
+        "model": "flow",
+        "arcs": sum(len(a) for a in arcs_of),
+        "status": status,
+        "objective": best["objective"],
+        "best_bound": bound if np.isfinite(bound) else None,
+        "relaxed_tasks": relaxed,
+        "time_limit": time_limit,
+        "deterministic_time": False,
+        "workers": workers,  # SCIP runs one thread per run: `workers` runs side by side
+        "winning_seed": best["seed"],
+        "mip_solver": best["version"],
+        "relative_gap_limit": 0.0,
+        **extra,
+    }
+    return _result(inst, windows, "scip", status, bound, seconds, build_seconds, seed, relaxed, "flow", details)
+
+
+def _portfolio(args: tuple, seeds: list[int], time_limit: float) -> list[dict]:
+    """`_flow_run(*args, seed)` for every seed, each in a spawned process (SCIP is one thread, and
+    a fork would copy a started JAX runtime); returns as soon as one proves the optimum (the
+    others are stopped), else when all are done. A run lost without an answer counts as UNKNOWN."""
+    import multiprocessing as mp
+    import queue
+
+    ctx = mp.get_context("spawn")
+    answers = ctx.Queue()
+    procs = [ctx.Process(target=_flow_process, args=(answers, args, seed), daemon=True) for seed in seeds]
+    for p in procs:
+        p.start()
+    runs: list[dict] = []
+    deadline = time.perf_counter() + time_limit + 60.0  # start-up and model building on top of SCIP's limit
+    try:
+        while len(runs) < len(procs) and not any(r["status"] == "OPTIMAL" for r in runs):
+            try:
+                runs.append(answers.get(timeout=max(0.1, min(1.0, deadline - time.perf_counter()))))
+            except queue.Empty:
+                if time.perf_counter() > deadline or not any(p.is_alive() for p in procs) and answers.empty():
+                    break
+    finally:
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+            p.join()
+    lost = [s for s in seeds if s not in {r["seed"] for r in runs}]
+    runs += [{"seed": s, "status": "UNKNOWN", "windows": None, "bound": float("nan"), "objective": None, "relaxed": [],
+              "version": ""} for s in lost]
+    return sorted(runs, key=lambda r: (r["status"] != "OPTIMAL", seeds.index(r["seed"])))
+
+
+def _flow_process(answers, args: tuple, seed: int) -> None:
+    answers.put(_flow_run(*args, seed))
+
+
+def _flow_run(inst, arcs_of, time_limit, max_subset_orbits, hint, seed) -> dict:
+    """Build the flow model and solve it once with SCIP: {seed, status, windows (None without a
+    solution), bound, objective, relaxed (tasks), version}."""
     from ortools.linear_solver import pywraplp
 
+    t_build = time.perf_counter()
     solver = pywraplp.Solver.CreateSolver("SCIP")
     x: dict[tuple[int, int], object] = {}
     paths = []  # per orbit: (first [W], arc literals {(a, b): var}, last [W], empty)
@@ -353,6 +442,9 @@ def _solve_flow(inst, arcs_of, time_limit, seed, max_subset_orbits, hint, t_buil
                    <= o.energy_capacity + budget_tolerance(o.energy_capacity))
         paths.append((first, lits, last, empty))
 
+    # The objective in units of the largest profit: SCIP's tolerances are absolute (1e-9 on the
+    # objective, 1e-6 on rows), so profits of 1e-8 or 1e12 would otherwise vanish in them or swamp them.
+    unit = float(np.max(inst.profit)) if inst.num_tasks and np.max(inst.profit) > 0 else 1.0
     objective = []
     relaxed: list[int] = []
     hinted = set() if hint is None else {(k, j) for k, seq in enumerate(hint) for j in seq}
@@ -361,8 +453,8 @@ def _solve_flow(inst, arcs_of, time_limit, seed, max_subset_orbits, hint, t_buil
         if subsets is None:
             relaxed.append(i)
             w = float(inst.profit[i])
-            z = solver.NumVar(0.0, w, f"z_{i}")
-            solver.Add(z <= solver.Sum([w * float(inst.orbits[k].p[j]) * x[(k, j)] for k, j in windows]))
+            z = solver.NumVar(0.0, w / unit, f"z_{i}")
+            solver.Add(z <= solver.Sum([w / unit * float(inst.orbits[k].p[j]) * x[(k, j)] for k, j in windows]))
             objective.append(z)
             continue
         # Continuous: once the x are 0/1 the one subset whose members are the observed windows is the
@@ -371,7 +463,7 @@ def _solve_flow(inst, arcs_of, time_limit, seed, max_subset_orbits, hint, t_buil
         solver.Add(solver.Sum([y for _, y in ys]) == 1)
         for n, kj in enumerate(windows):
             solver.Add(solver.Sum([y for subset, y in ys if n in subset]) == x[kj])
-        objective.extend(gain * y for (_, gain), (_, y) in zip(subsets, ys))
+        objective.extend(gain / unit * y for (_, gain), (_, y) in zip(subsets, ys))
         if hint is not None:
             on = tuple(n for n, kj in enumerate(windows) if kj in hinted)
             hint_vars += [y for _, y in ys]
@@ -387,38 +479,15 @@ def _solve_flow(inst, arcs_of, time_limit, seed, max_subset_orbits, hint, t_buil
         solver.SetHint(hint_vars, hint_values)
 
     solver.SetSolverSpecificParametersAsString(f"randomization/randomseedshift = {seed}\n")
-    solver.SetTimeLimit(max(1, int(time_limit * 1000)))
+    solver.SetTimeLimit(max(1, int((time_limit - (time.perf_counter() - t_build)) * 1000)))
     params = pywraplp.MPSolverParameters()
     params.SetDoubleParam(pywraplp.MPSolverParameters.RELATIVE_MIP_GAP, 0.0)  # the wrapper's default is 1e-4
-    build_seconds = time.perf_counter() - t_build
-    t0 = time.perf_counter()
     code = solver.Solve(params)
-    seconds = time.perf_counter() - t0
-    status = _MIP_STATUS.get(code, "UNKNOWN")
     solved = code in (pywraplp.Solver.OPTIMAL, pywraplp.Solver.FEASIBLE)
-    windows = [_flow_order(path) for path in paths] if solved else [[] for _ in inst.orbits]
-    bound = float(solver.Objective().BestBound()) if solved else float("nan")
-    objective_value = float(solver.Objective().Value()) if solved else None
-    if status == "OPTIMAL":
-        plan = realize(inst, windows)
-        value = expected_value(inst, [[j for j, _ in seq] for seq in plan.orbits])
-        if relaxed or plan.repaired or abs(value - objective_value) > 1e-6 * max(1.0, abs(value)):
-            status = "FEASIBLE"  # a relaxed objective, or a solution the checker had to repair: not a proof
-    details = {
-        "model": "flow",
-        "arcs": sum(len(a) for a in arcs_of),
-        "status": status,
-        "objective": objective_value,
-        "best_bound": bound if np.isfinite(bound) else None,
-        "relaxed_tasks": relaxed,
-        "time_limit": time_limit,
-        "deterministic_time": False,
-        "workers": 1,  # SCIP runs one thread
-        "mip_solver": solver.SolverVersion(),
-        "relative_gap_limit": 0.0,
-        **extra,
-    }
-    return _result(inst, windows, "scip", status, bound, seconds, build_seconds, seed, relaxed, "flow", details)
+    return {"seed": seed, "status": _MIP_STATUS.get(code, "UNKNOWN"), "windows": [_flow_order(path) for path in paths] if solved else None,
+            "bound": unit * float(solver.Objective().BestBound()) if solved else float("nan"),
+            "objective": unit * float(solver.Objective().Value()) if solved else None, "relaxed": relaxed,
+            "version": solver.SolverVersion()}
 
 
 def _flow_order(path) -> list[int]:

@@ -278,17 +278,43 @@ def candidates(problem: Problem, schedule: Schedule, line: Timeline, keys: chex.
     return jax.vmap(lane)(keys)
 
 
-def splice(schedule: Schedule, move: Move, segment: chex.Array, count: chex.Array) -> Schedule:
-    """The schedule with orbit `move.orbit`'s slice [cut, resume) replaced by segment[:count]."""
-    k, cut, resume = move.orbit, move.cut, move.resume
-    seq, length = schedule.seq[k], schedule.length[k]
+def splice_row(seq: chex.Array, length: chex.Array, cut, resume, segment: chex.Array, count) -> tuple[chex.Array, chex.Array]:
+    """One orbit's sequence [W] with its slice [cut, resume) replaced by segment[:count]: (row, length)."""
     w = seq.shape[0]
     t = jnp.arange(w)
     new_length = length - (resume - cut) + count
     from_tail = jnp.clip(t - cut - count + resume, 0, w - 1)
     row = jnp.where(t < cut, seq, jnp.where(t < cut + count, segment[jnp.clip(t - cut, 0, w - 1)], seq[from_tail]))
-    row = jnp.where(t < new_length, row, -1)
+    return jnp.where(t < new_length, row, -1), new_length
+
+
+def splice(schedule: Schedule, move: Move, segment: chex.Array, count: chex.Array) -> Schedule:
+    """The schedule with orbit `move.orbit`'s slice [cut, resume) replaced by segment[:count]."""
+    k = move.orbit
+    row, new_length = splice_row(schedule.seq[k], schedule.length[k], move.cut, move.resume, segment, count)
     return Schedule(seq=schedule.seq.at[k].set(row), length=schedule.length.at[k].set(new_length))
+
+
+def combine(schedule: Schedule, found: Candidate, improving: chex.Array) -> tuple[Schedule, chex.Array]:
+    """(the schedule with every orbit's best improving one-orbit lane applied at once, [] how many
+    orbits changed). found: [B] one-orbit candidates; improving: [B] bool. Each lane's value assumed
+    the other orbits unchanged; moves on different orbits interact only through shared tasks, so
+    the caller re-values the combination."""
+    m, b = schedule.seq.shape[0], found.value.shape[0]
+    orbit = found.move.orbit[:, 0]
+    value = jnp.where(improving, found.value, -jnp.inf)
+    best = jax.ops.segment_max(value, orbit, num_segments=m)  # [M]
+    lane = jnp.arange(b)
+    chosen = jax.ops.segment_min(jnp.where(improving & (value == best[orbit]), lane, b), orbit, num_segments=m)  # [M], b: none
+
+    def row(k, c):
+        has, c = c < b, jnp.minimum(c, b - 1)
+        new, length = splice_row(schedule.seq[k], schedule.length[k], found.move.cut[c, 0], found.move.resume[c, 0],
+                                 found.segment[c, 0], found.count[c, 0])
+        return jnp.where(has, new, schedule.seq[k]), jnp.where(has, length, schedule.length[k])
+
+    seq, length = jax.vmap(row)(jnp.arange(m), chosen)
+    return Schedule(seq=seq, length=length), jnp.sum(chosen < b)
 
 
 def apply(schedule: Schedule, candidate: Candidate) -> Schedule:
@@ -307,9 +333,13 @@ def init_improve(problem: Problem, schedule: Schedule, tolerance=0.0) -> Improve
                         accepted=zero, improved=zero)
 
 
-def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes: int, evaluate, cooling=1.0) -> ImproveState:
+def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes: int, evaluate, cooling=1.0,
+                 every_orbit: bool = False) -> ImproveState:
     """One step: `lanes` candidate moves from the current schedule; the best is applied if it
     raises the value, else a random one that stays within state.tolerance * cooling of the best.
+    With `every_orbit` (static; one-orbit moves), where lanes raise the value on several orbits,
+    the best lane of every such orbit is applied at once (`combine`) if that, re-valued, beats the
+    best lane alone: on instances of ~100 orbits a step then improves many orbits, not one.
     `evaluate(problem, schedule, timeline, lane_keys) -> Candidate [B]` is `candidates`, or its
     split over devices."""
     line = timeline(problem, state.schedule)
@@ -326,6 +356,12 @@ def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes
     moved = apply(state.schedule, pick)
     schedule = jax.tree.map(lambda new, old: jnp.where(accept, new, old), moved, state.schedule)
     value = jnp.where(accept, pick.value, state.value)
+    if every_orbit and found.move.orbit.shape[1] == 1:
+        joint, changed = combine(state.schedule, found, improving)
+        joint_value = schedule_value(problem, timeline(problem, joint))
+        better_jointly = (changed > 1) & (joint_value > value)
+        schedule = jax.tree.map(lambda new, old: jnp.where(better_jointly, new, old), joint, schedule)
+        value = jnp.where(better_jointly, joint_value, value)
     better = value > state.best_value
     return ImproveState(
         schedule=schedule,
@@ -338,13 +374,14 @@ def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes
     )
 
 
-def improve_steps(problem: Problem, state: ImproveState, key: chex.PRNGKey, first, stop, horizon, lanes: int, evaluate) -> ImproveState:
+def improve_steps(problem: Problem, state: ImproveState, key: chex.PRNGKey, first, stop, horizon, lanes: int, evaluate,
+                  every_orbit: bool = False) -> ImproveState:
     """Steps first..stop-1 of a pass planned for `horizon` steps: step i uses fold_in(key, i) and
     the tolerance cooled linearly, state.tolerance * (1 - i / horizon) (threshold accepting: wide
     walks early, a pure ascent at the end). A run cut in chunks equals one run."""
 
     def one(i, s):
         cooling = jnp.clip(1.0 - i / jnp.maximum(horizon, 1), 0.0, 1.0)
-        return improve_step(problem, s, jax.random.fold_in(key, i), lanes, evaluate, cooling)
+        return improve_step(problem, s, jax.random.fold_in(key, i), lanes, evaluate, cooling, every_orbit)
 
     return jax.lax.fori_loop(first, stop, one, state)

@@ -1,7 +1,7 @@
 """The compiled ruin-and-recreate pass of one bucket: jit (and shard_map over devices) around
 `core.recreate`, vmapped over the bucket's instances.
 
-One executable per (shapes, lanes, completion, orbits per move, layout), shared by every call in the process; the first
+One executable per (shapes, lanes, completion, orbits per move, layout, every-orbit acceptance), shared by every call in the process; the first
 and last step are runtime arguments, so one compile serves every chunk size, and a pass cut into
 chunks equals one long run (step i always uses fold_in(key, i)).
 """
@@ -39,16 +39,16 @@ def _init(problems, schedules, tolerance):
     return jax.vmap(init_improve, in_axes=(0, 0, None))(problems, schedules, tolerance)
 
 
-def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate):
+def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate, every_orbit: bool = False):
     """The step the improver calls, chunk after chunk (tests wrap it in chex.assert_max_traces)."""
-    return jax.vmap(lambda p, s, k: improve_steps(p, s, k, first, stop, horizon, lanes, evaluate))(problems, states, keys)
+    return jax.vmap(lambda p, s, k: improve_steps(p, s, k, first, stop, horizon, lanes, evaluate, every_orbit))(problems, states, keys)
 
 
 def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, orbits_per_move: int,
-                      layout: Layout) -> tuple[CompiledRecreate, float]:
+                      layout: Layout, every_orbit: bool = False) -> tuple[CompiledRecreate, float]:
     """(the compiled pass for these shapes, compile seconds; 0 when reused). K is already padded
     to `layout` (parallel/layout.py)."""
-    signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout)
+    signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout, every_orbit)
     if signature in _EXECUTABLES:
         return _EXECUTABLES[signature], 0.0
     t0 = time.perf_counter()
@@ -57,7 +57,8 @@ def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, or
     tolerance = jax.ShapeDtypeStruct((), jnp.float32)
     lowered = jax.jit(shard(layout, _init, (batch, batch, whole), batch)).lower(problems, schedules, tolerance)
     init, states = lowered.compile(), lowered.out_info
-    step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate), (batch, batch, batch, whole, whole, whole), batch)
+    step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate, every_orbit=every_orbit),
+                 (batch, batch, batch, whole, whole, whole), batch)
     scalar = jax.ShapeDtypeStruct((), jnp.int32)
     steps_exe = jax.jit(step).lower(problems, states, keys, scalar, scalar, scalar).compile()
     _EXECUTABLES[signature] = CompiledRecreate(init, steps_exe, layout)

@@ -78,12 +78,14 @@ def recreate_pass(
     chains: int = 1,
     progress=None,
     targets: Sequence[float] | None = None,
+    every_orbit: bool = False,
 ) -> list[RecreateResult]:
     """Improve each `starts[i]` (window sequences per orbit). Without `time_limit`: `steps` steps
     per instance; with it: until the seconds are spent (each bucket its share by instance count),
     at most `steps` steps. Each instance runs `chains` independent chains from its start (own
     keys; the best is kept): rows of the batch like instances, so one instance keeps several
     devices busy without a collective per step, and the result is the same on any device count.
+    `every_orbit`: a step may apply the best move of every orbit at once (core.recreate.improve_step).
     `targets`: a bucket stops once each of its instances' best value reaches its target (read
     between chunks; without a time limit the chunks are TARGET_CHUNK steps, so the steps run are
     a multiple of it and the same for the same seed)."""
@@ -98,7 +100,7 @@ def recreate_pass(
         problems = stack_problems([pad_instance(instances[i], bucket) for i in owner])
         schedules = jax.tree.map(lambda *x: jnp.asarray(np.stack(x)), *[schedule_arrays(instances[i], starts[i], bucket) for i in owner])
         keys = jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1 + r % chains) for i, r in zip(owner, rows)])
-        compiled, compile_s = compiled_recreate(problems, schedules, keys, lanes, completion, orbits_per_move, layout)
+        compiled, compile_s = compiled_recreate(problems, schedules, keys, lanes, completion, orbits_per_move, layout, every_orbit)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()
         states = compiled.init(problems, schedules, jnp.float32(tolerance))

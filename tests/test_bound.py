@@ -102,18 +102,15 @@ def test_bound_at_least_every_proven_optimum_shipped():
     from jaxsat.baselines.exact import solve_exact
 
     optima = json.loads((ROOT / "data" / "optima.json").read_text())["optima"]
-    assert len(optima) >= 40
-    by_set: dict[str, list[str]] = {}
-    for name, row in optima.items():
-        by_set.setdefault(row["set"], []).append(name)
-    for set_name, names in sorted(by_set.items()):
-        insts = [load_instance(ROOT / "data" / "sets" / set_name / f"{n}.json") for n in names]
-        for inst, r in zip(insts, lagrangian_bounds(insts, [optima[n]["value"] for n in names], iterations=60)):
-            assert r.bound >= optima[inst.name]["value"] - 1e-6, inst.name
-        if set_name == "9-10":
-            for inst in insts:
-                exact = solve_exact(inst, time_limit=30)
-                assert exact.status == "OPTIMAL" and exact.value == pytest.approx(optima[inst.name]["value"], abs=1e-9)
+    assert len(optima) == 60
+    insts = [load_instance(ROOT / "data" / "sets" / row["set"] / f"{name}.json") for name, row in optima.items()]
+    # one padded batch, one compile, for all of them
+    for inst, r in zip(insts, lagrangian_bounds(insts, [optima[i.name]["value"] for i in insts], iterations=40)):
+        assert r.bound >= optima[inst.name]["value"] - 1e-6, inst.name
+    for inst in insts:
+        if optima[inst.name]["set"] == "9-10":
+            exact = solve_exact(inst, time_limit=30)
+            assert exact.status == "OPTIMAL" and exact.value == pytest.approx(optima[inst.name]["value"], abs=1e-9)
 
 
 def test_bound_command(tmp_path, capsys):

@@ -6,6 +6,7 @@ limit the default's value, its bound and gap (from summary.csv) and its share of
 
     .venv/bin/python scripts/bench_exact.py --sets 9-40 9-50 9-60 --limits 2 10 60 --exact-limit 60 --workers 2 \\
         --out results/exact.jsonl
+    .venv/bin/python scripts/bench_exact.py --tables results/exact.jsonl data/optima.json   # docs/RESULTS.md's tables
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 from pathlib import Path
 
 from bench_bound import ROOT, run  # scripts/ is on the path when this runs as a script
@@ -79,5 +81,45 @@ def main() -> None:
                 fh.write(json.dumps(row) + "\n")
 
 
+def tables(rows: list[dict], optima: dict | None = None) -> str:
+    """The two Markdown tables of docs/RESULTS.md "Proven optima" from the rows; the second uses
+    `optima` (data/optima.json's) for instances the rows' own exact run did not prove."""
+    import statistics
+
+    optima = optima or {}
+
+    out = ["| set | proven within the limit | seconds: median, max | Lagrangian bound above the optimum: mean, max |",
+           "|---|---|---|---|"]
+    sets = sorted({r["set"] for r in rows})
+    for name in sets:
+        rs = [r for r in rows if r["set"] == name]
+        ok = [r for r in rs if r["exact_status"] == "OPTIMAL"]
+        secs = [r["exact_seconds"] for r in ok]
+        above = [100 * (r["lagrangian_bound"] / r["exact_value"] - 1) for r in ok if r.get("lagrangian_bound")]
+        out.append(f"| {name} | {len(ok)}/{len(rs)} | {statistics.median(secs):.1f}, {max(secs):.1f} | "
+                   f"{statistics.fmean(above):.2f} %, {max(above):.2f} % |" if ok else f"| {name} | 0/{len(rs)} | – | – |")
+    out += ["", "| set | s / instance | % of the optimum: mean, worst | >= 99.5 % | gap: mean, worst | bound above the optimum: mean | schedule below it: mean |",
+            "|---|---|---|---|---|---|---|"]
+    for name in sets:
+        rs = [r if r["exact_status"] == "OPTIMAL" else {**r, "exact_value": optima[r["instance"]]["value"]}
+              for r in rows if r["set"] == name and (r["exact_status"] == "OPTIMAL" or r["instance"] in optima)]
+        for r in rs:
+            for key in [k for k in r if k.startswith("default_")]:
+                r[key] = {**r[key], "pct_of_optimum": 100 * r[key]["value"] / r["exact_value"]}
+        limits = sorted({k for r in rs for k in r if k.startswith("default_")}, key=lambda k: float(k[8:-1]))
+        for key in limits:
+            pct = [r[key]["pct_of_optimum"] for r in rs]
+            gap = [100 * r[key]["gap"] for r in rs]
+            above = [100 * (r[key]["bound"] / r["exact_value"] - 1) for r in rs]
+            out.append(f"| {name} ({len(rs)}) | {key[8:-1]} | {statistics.fmean(pct):.2f} %, {min(pct):.2f} % | "
+                       f"{sum(p >= 99.5 for p in pct)}/{len(pct)} | {statistics.fmean(gap):.2f} %, {max(gap):.2f} % | "
+                       f"{statistics.fmean(above):.2f} % | {100 - statistics.fmean(pct):.2f} % |")
+    return "\n".join(out)
+
+
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == ["--tables"]:  # --tables ROWS [OPTIMA]
+        known = json.loads(Path(sys.argv[3]).read_text())["optima"] if len(sys.argv) > 3 else None
+        print(tables([json.loads(line) for line in Path(sys.argv[2]).read_text().splitlines()], known))
+    else:
+        main()

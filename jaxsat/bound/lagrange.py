@@ -180,11 +180,15 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost
         best, pred = carry
         before = levels - units[v]  # labels left for the path before v
         fits = before >= 0
-        shifted = jnp.where(fits[None, :], best[:, jnp.maximum(before, 0)], -jnp.inf)  # [W, C]
-        edge = shifted if cost is None else shifted - cost[:, v][:, None]
-        into = jnp.where(follows[:, v][:, None], edge, -jnp.inf)
-        u = jnp.argmax(into, axis=0).astype(jnp.int32)  # [C]
-        came = jnp.take_along_axis(into, u[None, :], axis=0)[0]
+        # The best predecessor per label count, then shifted by v's labels: the shift is the same
+        # for every predecessor, so the [W, C] work is one masked max and the gather is [C].
+        edge = best if cost is None else best - cost[:, v][:, None]
+        into = jnp.where(follows[:, v][:, None], edge, -jnp.inf)  # [W, C]: path ending at u, then v
+        u_at = jnp.argmax(into, axis=0).astype(jnp.int32)  # [C]
+        top = jnp.max(into, axis=0)
+        at = jnp.maximum(before, 0)
+        u = u_at[at]
+        came = jnp.where(fits, top[at], -jnp.inf)
         value = jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)
         best = best.at[v].set(value)
         pred = pred.at[v].set(jnp.where(came > 0.0, u, jnp.int32(-1)))
@@ -264,10 +268,12 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
 
 
 @partial(jax.jit, static_argnames=("steps",))
-def _descend(problems: DualProblem, lam, mu, nu, target, theta, best, steps: int):
-    """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta and the lowest bound."""
+def _descend(problems: DualProblem, lam, mu, nu, target, theta, best, stall, steps: int):
+    """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta, the
+    lowest bound and the steps since it last fell (carried from chunk to chunk, so the step halves
+    after PATIENCE stalled steps whatever the chunk size)."""
 
-    def one(problem, lam, mu, nu, target, theta, best):
+    def one(problem, lam, mu, nu, target, theta, best, stall):
         def body(_, carry):
             lam, mu, nu, theta, best, stall = carry
             value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu)
@@ -287,10 +293,9 @@ def _descend(problems: DualProblem, lam, mu, nu, target, theta, best, steps: int
             nu = jnp.maximum(0.0, nu - t * g_nu_s / e_scale)
             return lam, mu, nu, theta, best, stall
 
-        lam, mu, nu, theta, best, _ = jax.lax.fori_loop(0, steps, body, (lam, mu, nu, theta, best, jnp.int32(0)))
-        return lam, mu, nu, theta, best
+        return jax.lax.fori_loop(0, steps, body, (lam, mu, nu, theta, best, stall))
 
-    return jax.vmap(one)(problems, lam, mu, nu, target, theta, best)
+    return jax.vmap(one)(problems, lam, mu, nu, target, theta, best, stall)
 
 
 @dataclass
@@ -321,10 +326,12 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
         target = jnp.asarray(np.asarray(targets if targets is not None else [0.0] * len(instances), float))
         theta = jnp.full(len(instances), 1.0)
         best = jnp.full(len(instances), jnp.inf)
+        stall = jnp.zeros(len(instances), jnp.int32)
         done = 0
         while done < iterations:
             steps = min(chunk, iterations - done)
-            lam, mu, nu, theta, best = jax.block_until_ready(_descend(batch, lam, mu, nu, target, theta, best, steps=steps))
+            lam, mu, nu, theta, best, stall = jax.block_until_ready(
+                _descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps))
             done += steps
             if time_limit is not None and time.perf_counter() - t0 >= time_limit:
                 break

@@ -14,7 +14,10 @@ still run (exit status 1 at the end). Every schedule is written under `schedules
 NumPy checker accepted it, and `cells.csv` holds the checker's value of each.
 
 MCTS, rollout-only and greedy cells are reproducible from the seed. CP-SAT cells run under a
-wall-clock limit (that is what "same wall time" means) and may differ between runs.
+wall-clock limit (that is what "same wall time" means) and may differ between runs. They call
+`solve_exact` with its "auto" model: since issue 17 that is the flow model (SCIP) wherever every
+window is fixed; the cells keep the name "cp-sat", and their schedules' solver block names the
+solver that ran.
 """
 
 from __future__ import annotations

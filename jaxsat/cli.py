@@ -275,7 +275,6 @@ def cmd_bench(args, status: RunStatus) -> int:
 
 def cmd_exact(args, status: RunStatus) -> int:
     require("ortools", "exact", "exact")
-    from .baselines.exact import solve_exact
     from .bound.rows import start_bound
     from .instance import load_instance
     from .results.files import check_output_file, write_json
@@ -284,15 +283,20 @@ def cmd_exact(args, status: RunStatus) -> int:
     check_output_file(args.out, "--out")
     hint = [[o["window"] for o in seq] for seq in feasible(args.instance, args.hint)[1]["orbits"]] if args.hint else None
     lagrangian = start_bound(inst, hint, args.bound_iterations)
-    try:
-        r = solve_exact(inst, time_limit=args.time_limit, seed=args.seed, workers=args.workers,
-                        deterministic=args.deterministic, model_kind=args.model, hint=hint,
-                        details={"lagrangian_bound": lagrangian})
-    except ValueError as e:  # --model sets on an orbit too dense to enumerate, flow on agile windows
-        raise FlagError(str(args.instance), "--model", str(e)) from None
+    r = _solve_exact(args, inst, hint, {"lagrangian_bound": lagrangian})
     write_json(args.out, r.document)
     print("\n".join(r.lines(inst.name, args.time_limit, lagrangian) + [f"checked schedule written to {args.out}"]))
     return 0
+
+
+def _solve_exact(args, inst, hint, details: dict):
+    from .baselines.exact import solve_exact
+
+    try:
+        return solve_exact(inst, time_limit=args.time_limit, seed=args.seed, workers=args.workers,
+                           deterministic=args.deterministic, model_kind=args.model, hint=hint, details=details)
+    except ValueError as e:  # --model sets on an orbit too dense to enumerate, flow on agile windows
+        raise FlagError(str(args.instance), "--model", str(e)) from None
 
 
 def cmd_experiment(args, status: RunStatus) -> int:

@@ -279,12 +279,12 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ti
         "value_scale": value_scale,
         **extra,
     }
-    return _result(inst, windows, "cp-sat", status, bound, seconds, build_seconds, seed, relaxed, used_model, details)
+    return _result(inst, realize(inst, windows), "cp-sat", status, bound, seconds, build_seconds, seed, relaxed, used_model,
+                   details)
 
 
-def _result(inst, windows, name, status, bound, seconds, build_seconds, seed, relaxed, used_model, details) -> ExactResult:
-    """The checked schedule of `windows` with the solver block, as an ExactResult."""
-    plan = realize(inst, windows)
+def _result(inst, plan, name, status, bound, seconds, build_seconds, seed, relaxed, used_model, details) -> ExactResult:
+    """The checked schedule of `plan` (the solution realised in float64) with the solver block, as an ExactResult."""
     info = SolverInfo(
         name=name,
         variant=name,
@@ -346,9 +346,9 @@ def _solve_flow(inst, arcs_of, time_limit, seed, workers, max_subset_orbits, hin
     bound = best["bound"] if proved else min(bounds) if bounds else float("nan")
     windows = best["windows"] if best["windows"] is not None else [[] for _ in inst.orbits]
     relaxed = best["relaxed"]
+    plan = realize(inst, windows)
     if status == "OPTIMAL":
-        plan = realize(inst, windows)
-        value = expected_value(inst, [[j for j, _ in seq] for seq in plan.orbits])
+        value = expected_value(inst, plan.windows)
         scale = max(abs(value), float(np.max(inst.profit, initial=0.0)))
         if relaxed or plan.repaired or abs(value - best["objective"]) > 1e-6 * scale:
             status = "FEASIBLE"  # a relaxed objective, or a solution the checker had to repair: not a proof
@@ -367,7 +367,7 @@ def _solve_flow(inst, arcs_of, time_limit, seed, workers, max_subset_orbits, hin
         "relative_gap_limit": 0.0,
         **extra,
     }
-    return _result(inst, windows, "scip", status, bound, seconds, build_seconds, seed, relaxed, "flow", details)
+    return _result(inst, plan, "scip", status, bound, seconds, build_seconds, seed, relaxed, "flow", details)
 
 
 def _portfolio(args: tuple, seeds: list[int], time_limit: float) -> list[dict]:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..baselines.greedy import solve_greedy
+from ..baselines.greedy import greedy_windows, solve_greedy
 from ..check import check_schedule, expected_value, load_schedule
 from ..errors import InstanceError
 from ..instance import Instance
@@ -52,6 +52,6 @@ def start_bound(inst: Instance, start: list[list[int]] | None, iterations: int) 
     if iterations == 0:
         return None
     if start is None:
-        start = [[o["window"] for o in seq] for seq in solve_greedy(inst).document["orbits"]]
+        start = greedy_windows(inst)
     b = lagrangian_bounds([inst], [expected_value(inst, start)], iterations, starts=[start])[0]
     return {"method": "lagrangian", "value": b.bound, "iterations": b.iterations, "seconds": b.seconds}

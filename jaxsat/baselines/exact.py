@@ -33,11 +33,24 @@ weight w_i (1 - prod_{k in S} (1 - p_ik)). A task with more than `max_subset_orb
 need too many subsets; it gets the concave over-estimate min(w_i, sum_k w_i p_ik [observed in k])
 instead, so the model's optimum becomes an upper *bound* (status FEASIBLE, never OPTIMAL).
 
-CP-SAT works in integers: in the circuit model times are scaled by `time_scale` and rounded
-towards feasibility (start domains inward, durations and setups up), budgets likewise (needs up,
-capacities down), so every solution is feasible for the float64 checker; a value within 1e-6 of an
-integer is taken as that integer, so decimal inputs (e.g. 0.1 s) are not rounded away. Objective
-weights are scaled by `value_scale`; the checker recomputes the schedule's true value.
+CP-SAT works in integers, and the scales come from the data. In the circuit model each orbit's
+times (orbit-local starts, durations, setups), its memory and its energy quantities each get the
+smallest power of ten (1 .. 1e9, keeping every scaled number <= 2^50) at which all of them are
+integers (a value within 1e-6 of an integer, or within its float64 noise, is that integer: 0.1 s
+at scale 10 is 1). Then the integer orbit model is the float one, within the checker's
+tolerances. Where no such scale exists (0.1234567891 s), numbers are rounded towards feasibility
+(start domains inward, durations, setups and needs up, capacities down) at the finest scale up to
+1e6: every solution is still feasible, but the model is a restriction, so its optimum is neither
+called OPTIMAL nor reported as a bound (`rounded_orbits` in the solver block says which). A budget
+that the orbit's windows cannot exhaust is left out. Objective weights are integers in units of
+the largest profit / U, U = min(1e12, 2^52 / (tasks + 1)), so that 1e-8 and 4e12 profits are
+modelled alike; the rounding moves the objective by at most half a unit per term, and that is
+added to CP-SAT's bound before it is reported.
+
+OPTIMAL is reported only as a proof about the float64 problem: the model is exact (no relaxed
+task, no rounded orbit), the checker did not have to repair the solution, and the checker's value
+reaches the reported bound within 1e-6 of the largest profit. Otherwise the status says FEASIBLE
+and `not_optimal_because` says why. A model the solver rejects (MODEL_INVALID) is an error.
 
 Reproducibility: CP-SAT's `random_seed` is set and, with `workers` > 1, the workers are interleaved
 (`interleave_search`), so a solve that ends before its limit (OPTIMAL, or proven infeasible) is
@@ -63,6 +76,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..check import expected_value
+from ..errors import InstanceError
 from ..instance import Instance
 from ..numerics import TIME_TOL, budget_tolerance
 from ..schedule import checked_document, realize
@@ -104,12 +118,15 @@ class ExactResult:
     seconds: float
     relaxed_tasks: list[int] = field(default_factory=list)
     model: str = "circuit"  # which orbit model was used: "sets" or "circuit"
+    not_optimal_because: str | None = None  # why the solver's OPTIMAL is not a proof, where it is not
 
     def lines(self, name: str, time_limit: float, lagrangian: dict | None = None) -> list[str]:
         """What `jaxsat exact` prints about the result (`lagrangian`: the bound printed beside)."""
         note = f" (relaxed objective for {len(self.relaxed_tasks)} tasks: bound only)" if self.relaxed_tasks else ""
         if self.status == "UNKNOWN":
             note += f"; no solution within {time_limit:g} s: the schedule written is empty"
+        if self.not_optimal_because:
+            note += f"; the solver's OPTIMAL is not a proof: {self.not_optimal_because}"
         bound = _number(self.bound) if self.bound == self.bound else "none"
         solver = "SCIP" if self.model == "flow" else "CP-SAT"
         beside = f", Lagrangian bound {_number(lagrangian['value'])}" if lagrangian else ""
@@ -128,8 +145,6 @@ def solve_exact(
     seed: int = 0,
     workers: int = 1,
     deterministic: bool = False,
-    time_scale: float = 1000.0,
-    value_scale: float = 1e6,
     max_subset_orbits: int = 10,
     model_kind: str = "auto",
     max_sets: int = 20_000,
@@ -166,8 +181,8 @@ def solve_exact(
             if model_kind == "sets":
                 raise ValueError(f"{inst.name}: an orbit has more than {max_sets} window sets; use the circuit model")
             window_sets = None
-    return _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, time_scale, value_scale,
-                        max_subset_orbits, hint, t_build, details or {})
+    return _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, max_subset_orbits, hint, t_build,
+                        details or {})
 
 
 EXACT_MODELS = ("auto", "sets", "flow", "circuit")
@@ -194,8 +209,8 @@ def _task_terms(inst: Instance, observed: Iterable[tuple[int, int]], max_subset_
         yield i, windows, subsets
 
 
-def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, time_scale, value_scale,
-                 max_subset_orbits, hint, t_build, extra: dict) -> ExactResult:
+def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, max_subset_orbits, hint, t_build,
+                 extra: dict) -> ExactResult:
     """The sets model (`window_sets` given) or the circuit model, solved by CP-SAT."""
     from ortools.sat.python import cp_model
 
@@ -204,11 +219,17 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ti
     chosen: dict[tuple[int, int], object] = {}
     arcs_of: list[dict[tuple[int, int], object]] = []
     picks_of: list[list[tuple[tuple[int, ...], object]]] = []
+    scales: list[dict] = []
     for k, o in enumerate(inst.orbits):
         if window_sets is None:
-            arcs_of.append(_orbit_circuit(model, o, k, time_scale, chosen))
+            arcs, orbit_scales = _orbit_circuit(model, o, k, chosen)
+            arcs_of.append(arcs)
+            scales.append(orbit_scales)
         else:
             picks_of.append(_orbit_sets(model, window_sets[k], k, o.num_windows, chosen))
+    rounded = [k for k, s in enumerate(scales) if not s["exact"]]
+    value_scale = _value_scale(inst)
+    rounding = 0.0  # the most the integer weights can move the objective, in scaled units
 
     objective = []
     relaxed: list[int] = []
@@ -220,6 +241,7 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ti
                 ys.append((subset, y))
                 objective.append((round(gain * value_scale), y))
             model.AddExactlyOne(y for _, y in ys)
+            rounding += 0.5  # one subset's weight counts
             for n, kj in enumerate(windows):
                 model.Add(chosen[kj] == sum(y for subset, y in ys if n in subset))
         else:
@@ -228,6 +250,7 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ti
             z = model.NewIntVar(0, round(w * value_scale), f"z_{i}")
             model.Add(z <= sum(round(w * float(inst.orbits[k].p[j]) * value_scale) * chosen[(k, j)] for k, j in windows))
             objective.append((1, z))
+            rounding += 0.5 * len(windows)
     model.Maximize(sum(c * v for c, v in objective))
     if hint is not None:
         if window_sets is None:
@@ -237,9 +260,12 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ti
             for picks, seq in zip(picks_of, hint):
                 _hint_sets(model, picks, seq)
 
+    invalid = model.Validate()
+    if invalid:
+        raise ExactModelError(inst.source, f"{used_model} model", f"CP-SAT rejects the model (MODEL_INVALID): {invalid}")
     solver = cp_model.CpSolver()
     params = solver.parameters
-    params.random_seed = seed
+    params.random_seed = solver_seed(seed)
     params.num_workers = workers
     if workers > 1:
         params.interleave_search = True
@@ -252,8 +278,8 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ti
     code = solver.Solve(model)
     seconds = time.perf_counter() - t0
     status = solver.StatusName(code)
-    if relaxed and status == "OPTIMAL":
-        status = "FEASIBLE"  # optimal for the relaxation only: its objective is a bound
+    if status == "MODEL_INVALID":
+        raise ExactModelError(inst.source, f"{used_model} model", "CP-SAT rejects the model (MODEL_INVALID)")
 
     solved = code in (cp_model.OPTIMAL, cp_model.FEASIBLE)
     if solved:
@@ -261,26 +287,63 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ti
             windows = [_orbit_order(solver, arcs) for arcs in arcs_of]
         else:
             windows = [next(list(seq) for seq, lit in picks if solver.BooleanValue(lit)) for picks in picks_of]
-        bound = solver.BestObjectiveBound() / value_scale
+        # a bound on the float objective: the integer model's, plus what rounding the weights can hide
+        bound = (solver.BestObjectiveBound() + rounding) / value_scale if not rounded else float("nan")
     else:
         windows = [[] for _ in inst.orbits]
         bound = float("nan")
+    plan = realize(inst, windows)
+    status, why = _certify(inst, plan, status, bound, relaxed, rounded)
     details = {
         "model": used_model,
         "window_sets": sum(len(ws) for ws in window_sets) if window_sets is not None else None,
         "status": status,
+        "not_optimal_because": why,
         "objective": solver.ObjectiveValue() / value_scale if solved else None,
         "best_bound": bound if np.isfinite(bound) else None,  # strict JSON: no NaN
         "relaxed_tasks": relaxed,
+        "rounded_orbits": rounded,
         "time_limit": time_limit,
         "deterministic_time": deterministic,
         "workers": workers,
-        "time_scale": time_scale,
+        "solver_seed": solver_seed(seed),
         "value_scale": value_scale,
+        "orbit_scales": scales or None,
         **extra,
     }
-    return _result(inst, realize(inst, windows), "cp-sat", status, bound, seconds, build_seconds, seed, relaxed, used_model,
-                   details)
+    return _result(inst, plan, "cp-sat", status, bound, seconds, build_seconds, seed, relaxed, used_model, details)
+
+
+class ExactModelError(InstanceError):
+    """The solver rejected the model built from an instance (MODEL_INVALID): exit 2, nothing written."""
+
+
+def solver_seed(seed: int) -> int:
+    """The seed given to CP-SAT (`random_seed`) and SCIP (`randomseedshift`): both take 0..2^31-1,
+    jaxsat's seeds go to 2^32-1."""
+    return seed % 2**31
+
+
+def _value_scale(inst: Instance) -> float:
+    """Objective units per unit of profit: the largest profit is U units, U = min(1e12, 2^52 / (n + 1)),
+    so the objective's integers stay below 2^52 whatever the profits' magnitude."""
+    top = float(np.max(inst.profit, initial=0.0))
+    return min(1e12, 2.0**52 / (inst.num_tasks + 1)) / top if top > 0 else 1.0
+
+
+def _certify(inst: Instance, plan, status: str, bound: float, relaxed: list[int], rounded: list[int]) -> tuple[str, str | None]:
+    """(status, why it is not OPTIMAL): the solver's OPTIMAL stands only as a proof about the float64
+    problem (module doc)."""
+    if status != "OPTIMAL":
+        return status, None
+    value = expected_value(inst, plan.windows)
+    tol = 1e-6 * max(abs(value), float(np.max(inst.profit, initial=0.0)))
+    why = ("the objective of some tasks is relaxed" if relaxed
+           else "times or budgets were rounded: the model is a restriction" if rounded
+           else "the checker had to repair the solution" if plan.repaired
+           else f"the checked value {value!r} is below the bound {bound!r}" if not value >= bound - tol
+           else None)
+    return ("FEASIBLE", why) if why else ("OPTIMAL", None)
 
 
 def _result(inst, plan, name, status, bound, seconds, build_seconds, seed, relaxed, used_model, details) -> ExactResult:
@@ -296,7 +359,7 @@ def _result(inst, plan, name, status, bound, seconds, build_seconds, seed, relax
         versions={"ortools": _ortools_version()},
     )
     document, report = checked_document(inst, plan, info.as_dict())
-    return ExactResult(document, status, report.value, bound, seconds, relaxed, used_model)
+    return ExactResult(document, status, report.value, bound, seconds, relaxed, used_model, details.get("not_optimal_because"))
 
 
 def flow_arcs(o) -> list[tuple[int, int]] | None:
@@ -347,15 +410,15 @@ def _solve_flow(inst, arcs_of, time_limit, seed, workers, max_subset_orbits, hin
     windows = best["windows"] if best["windows"] is not None else [[] for _ in inst.orbits]
     relaxed = best["relaxed"]
     plan = realize(inst, windows)
-    if status == "OPTIMAL":
-        value = expected_value(inst, plan.windows)
-        scale = max(abs(value), float(np.max(inst.profit, initial=0.0)))
-        if relaxed or plan.repaired or abs(value - best["objective"]) > 1e-6 * scale:
-            status = "FEASIBLE"  # a relaxed objective, or a solution the checker had to repair: not a proof
+    if status in ("MODEL_INVALID", "ABNORMAL"):
+        raise ExactModelError(inst.source, "flow model", f"SCIP rejects the model ({status})")
+    status, why = _certify(inst, plan, status, bound, relaxed, [])
     details = {
         "model": "flow",
         "arcs": sum(len(a) for a in arcs_of),
         "status": status,
+        "not_optimal_because": why,
+        "solver_seed": solver_seed(best["seed"]),
         "objective": best["objective"],
         "best_bound": bound if np.isfinite(bound) else None,
         "relaxed_tasks": relaxed,
@@ -478,7 +541,7 @@ def _flow_run(inst, arcs_of, time_limit, max_subset_orbits, hint, seed) -> dict:
                             + [float(key in steps) for key in lits])
         solver.SetHint(hint_vars, hint_values)
 
-    solver.SetSolverSpecificParametersAsString(f"randomization/randomseedshift = {seed}\n")
+    solver.SetSolverSpecificParametersAsString(f"randomization/randomseedshift = {solver_seed(seed)}\n")
     solver.SetTimeLimit(max(1, int((time_limit - (time.perf_counter() - t_build)) * 1000)))
     params = pywraplp.MPSolverParameters()
     params.SetDoubleParam(pywraplp.MPSolverParameters.RELATIVE_MIP_GAP, 0.0)  # the wrapper's default is 1e-4
@@ -569,15 +632,40 @@ def _orbit_sets(model, sets: list[tuple[int, ...]], k: int, w: int, chosen: dict
     return picks
 
 
-def _orbit_circuit(model, o, k: int, scale: float, chosen: dict) -> dict:
-    """Add orbit k's circuit, precedences and budgets; returns {(a, b): literal} (node 0 = start)."""
+_SCALES = tuple(10.0**k for k in range(10))  # the integer models' candidate scales
+_MAX_SCALED = 2.0**50  # the largest scaled number: sums of them stay far below 2^63
+_FINEST_ROUNDED = 1e6  # the scale where no exact one exists (the old default was 1e3)
+
+
+def _exact_scale(values: np.ndarray, snap_of) -> tuple[float, bool]:
+    """(scale, exact): the smallest power of ten at which every value is an integer (within
+    `snap_of(scale)`), or, where none is, the finest <= 1e6 that keeps them <= 2^50, and False."""
+    values = np.abs(np.asarray(values, dtype=np.float64).ravel())
+    top = float(values.max(initial=0.0))
+    fits = [s for s in _SCALES if top * s <= _MAX_SCALED] or [_SCALES[0]]
+    for s in fits:
+        v = values * s
+        if np.all(np.abs(v - np.round(v)) <= snap_of(s)):
+            return s, True
+    return max((s for s in fits if s <= _FINEST_ROUNDED), default=fits[0]), False
+
+
+def _orbit_circuit(model, o, k: int, chosen: dict) -> tuple[dict, dict]:
+    """Add orbit k's circuit, precedences and budgets; returns ({(a, b): literal} (node 0 = start),
+    {time, memory, energy: the scales used, exact: whether all three are exact})."""
     w = o.num_windows
     if w == 0:
-        return {}
-    snap = _time_snap(o, scale)  # orbit-local times (numerics.py)
-    lo = [_up(o.start[j] - o.origin, scale, snap) for j in range(w)]
-    hi = [_down(o.latest_start[j] - o.origin, scale, snap) for j in range(w)]
-    dur = [_up(o.duration[j], scale) for j in range(w)]
+        return {}, {"time": 1.0, "memory": 1.0, "energy": 1.0, "exact": True}
+    start, latest = o.start - o.origin, o.latest_start - o.origin
+    horizon = float(latest.max() - start.min()) + float(o.duration.max())
+    # Setups or slews that no pair can afford never enter the model, so they do not decide the scale.
+    setups = o.setup_time[~np.eye(w, dtype=bool) & (o.setup_time <= horizon)]
+    time_scale, time_exact = _exact_scale(np.concatenate([start, latest, o.duration, setups]),
+                                          lambda s: _time_snap(o, s))
+    snap = _time_snap(o, time_scale)  # orbit-local times (numerics.py)
+    lo = [_up(start[j], time_scale, snap) for j in range(w)]
+    hi = [_down(latest[j], time_scale, snap) for j in range(w)]
+    dur = [_up(o.duration[j], time_scale) for j in range(w)]
     starts = [model.NewIntVar(lo[j], max(lo[j], hi[j]), f"s_{k}_{j}") for j in range(w)]
     arcs = {(0, 0): model.NewBoolVar(f"empty_{k}")}
     for j in range(w):
@@ -588,25 +676,37 @@ def _orbit_circuit(model, o, k: int, scale: float, chosen: dict) -> dict:
             model.Add(skip == 1)
         arcs[(0, j + 1)] = model.NewBoolVar(f"first_{k}_{j}")
         arcs[(j + 1, 0)] = model.NewBoolVar(f"last_{k}_{j}")
-    energy_terms = []
+    memory = o.memory_rate * o.duration
+    energy = o.energy_rate * o.duration
+    pairs = []
     for a in range(w):
         for b in range(w):
-            if a == b:
-                continue
-            gap = dur[a] + _up(o.setup_time[a, b], scale)
-            if lo[a] + gap > hi[b]:
-                continue  # b can never follow a
-            x = model.NewBoolVar(f"x_{k}_{a}_{b}")
-            arcs[(a + 1, b + 1)] = x
-            model.Add(starts[b] >= starts[a] + gap).OnlyEnforceIf(x)
-            energy_terms.append(_up(o.slew_energy[a, b], scale) * x)
+            if a != b and o.setup_time[a, b] <= horizon and o.slew_energy[a, b] <= o.energy_capacity + budget_tolerance(o.energy_capacity):
+                gap = dur[a] + _up(o.setup_time[a, b], time_scale)
+                if lo[a] + gap <= hi[b]:  # else b can never follow a
+                    pairs.append((a, b, gap))
+    slews = np.array([o.slew_energy[a, b] for a, b, _ in pairs])
+    # A budget binds only if the orbit's windows (and its costliest slews) can exceed it.
+    memory_binds = float(memory.sum()) > o.memory_capacity
+    energy_binds = float(energy.sum()) + float(np.sort(slews)[::-1][:w].sum()) > o.energy_capacity
+    memory_scale, memory_exact = _exact_scale(np.append(memory, o.memory_capacity), lambda s: _SNAP) if memory_binds else (1.0, True)
+    energy_scale, energy_exact = _exact_scale(np.concatenate([energy, slews, [o.energy_capacity]]), lambda s: _SNAP) \
+        if energy_binds else (1.0, True)
+    energy_terms = []
+    for a, b, gap in pairs:
+        x = model.NewBoolVar(f"x_{k}_{a}_{b}")
+        arcs[(a + 1, b + 1)] = x
+        model.Add(starts[b] >= starts[a] + gap).OnlyEnforceIf(x)
+        if energy_binds:
+            energy_terms.append(_up(o.slew_energy[a, b], energy_scale) * x)
     model.AddCircuit([(a, b, lit) for (a, b), lit in arcs.items()])
-    model.Add(sum(_up(o.memory_rate * o.duration[j], scale) * chosen[(k, j)] for j in range(w)) <= _down(o.memory_capacity, scale))
-    model.Add(
-        sum(_up(o.energy_rate * o.duration[j], scale) * chosen[(k, j)] for j in range(w)) + sum(energy_terms)
-        <= _down(o.energy_capacity, scale)
-    )
-    return arcs
+    if memory_binds:
+        model.Add(sum(_up(memory[j], memory_scale) * chosen[(k, j)] for j in range(w)) <= _down(o.memory_capacity, memory_scale))
+    if energy_binds:
+        model.Add(sum(_up(energy[j], energy_scale) * chosen[(k, j)] for j in range(w)) + sum(energy_terms)
+                  <= _down(o.energy_capacity, energy_scale))
+    return arcs, {"time": time_scale, "memory": memory_scale, "energy": energy_scale,
+                  "exact": time_exact and memory_exact and energy_exact}
 
 
 def _hint_circuit(model, arcs: dict, seq: list[int]) -> None:

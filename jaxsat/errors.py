@@ -34,4 +34,9 @@ class OutputError(InputError):
     """An output path that cannot take what a command writes (`path`: the option naming it)."""
 
 
-__all__ = ["ConfigError", "FlagError", "InputError", "InstanceError", "OutputError"]
+class PeerLost(RuntimeError):
+    """A process of a multi-process run (or, seen from a peer, process 0) went away before the run
+    ended (parallel/processes.py): one line, exit 3; what was finished stays written."""
+
+
+__all__ = ["ConfigError", "FlagError", "InputError", "InstanceError", "OutputError", "PeerLost"]

@@ -14,10 +14,10 @@ from pathlib import Path
 from .errors import FlagError
 from .memory import check_memory
 from .parallel.devices import DeviceError, configure
-from .parallel.processes import ProcessError, ProcessGroup, barrier, join, leave, share
+from .parallel.processes import Connection, ProcessError, ProcessGroup, close, finish, join, run_digest, share
 from .pipeline import solve_instances
 from .results import Progress, RunStatus, load_all, rebuild_summary, remove_stale_temporaries, reusable, write_results
-from .settings import Settings
+from .settings import LAYOUT_ONLY, Settings
 
 
 @dataclass(frozen=True)
@@ -43,24 +43,25 @@ def start_devices(command: str, requested: int | None) -> int:
 
 def solve_files(request: SolveRequest, status: RunStatus) -> int:
     """Solve `request.files` into `request.out` (this process' share of them, with a group)."""
-    instances = load_all(request.files, request.out)
+    instances = load_all(request.files, request.out, request.settings.normalize, request.force)
     group = request.group
+    agreed = {k: v for k, v in request.settings.as_dict().items() if k not in LAYOUT_ONLY}
     try:
-        join(group, timeout_s=max(1, int(round(request.join_timeout_s))))  # before the backend starts
+        conn = join(group, run_digest([inst.digest for inst in instances], agreed), request.join_timeout_s)
     except ProcessError as e:
         raise FlagError("jaxsat solve", e.flag, str(e)) from None
     settings = request.settings.replace(devices=start_devices("solve", request.settings.devices))
     try:
-        return _solve_share(request, settings, share(instances, group), status)
+        return _solve_share(request, settings, share(instances, group), status, conn)
     finally:
-        leave(group)
+        close(conn)
 
 
-def _solve_share(request: SolveRequest, settings: Settings, instances, status: RunStatus) -> int:
+def _solve_share(request: SolveRequest, settings: Settings, instances, status: RunStatus, conn: Connection) -> int:
     out, group = request.out, request.group
-    removed = remove_stale_temporaries(out)
-    todo, reused = reusable(instances, out, settings, request.force)
+    todo, reused, changed = reusable(instances, out, settings, request.force)
     check_memory(todo, settings, request.max_memory_gib)
+    removed = remove_stale_temporaries(out)  # only once the run is accepted: a refused run deletes nothing
     status.note = (f"{reused} schedule(s) in {out}/ were already finished; none written by this run"
                    if reused else "no schedule was written")
     progress = Progress(enabled=not request.quiet and sys.stderr.isatty())
@@ -72,13 +73,16 @@ def _solve_share(request: SolveRequest, settings: Settings, instances, status: R
     if group.distributed:
         extra["processes"] = {"count": group.count, "index": group.index}
     write_results(results, out, settings.normalize, settings.as_dict(), status, reused, summary=not group.distributed, extra=extra)
-    barrier(group, "jaxsat-solve-written")
-    if group.distributed and group.index == 0:
-        rebuild_summary(out)
+    try:
+        finish(conn, len(results))  # process 0: every peer has written its share
+    finally:
+        if group.distributed and group.index == 0:
+            rebuild_summary(out)  # of what is in the folder, even when a peer was lost
     compile_s = sum({r.bucket: r.compile_seconds for r in results}.values())
     total = sum(r.seconds for r in results)
     limit = f" of {settings.time_limit:g} s allowed" if settings.time_limit is not None else ""
     notes = [f"{reused} already solved with these settings, skipped"] if reused else []
+    notes += [f"{changed} re-solved: their instance changed since (SHA-256)"] if changed else []
     notes += [f"{removed} stale temporary file(s) removed"] if removed else []
     print(f"\n{len(results)} schedules checked and written to {out}/ "
           f"(search {total:.2f} s{limit}, compile {compile_s:.2f} s, {settings.devices} device(s))"

@@ -203,3 +203,105 @@ def test_bench_and_experiment_refuse_bad_device_counts(tmp_path, capsys):
     assert main(["experiment", str(ROOT / "configs" / "experiments" / "paper.toml"), "--quick", "--out", str(out),
                  "--devices", "4096"]) == 2
     assert "--devices" in capsys.readouterr().err and not out.exists()
+
+
+def _error_lines(stderr: str) -> list[str]:
+    return [line for line in stderr.splitlines() if line.startswith("jaxsat: error")]
+
+
+def _run_group(cmds, timeout=300):
+    procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV) for c in cmds]
+    try:
+        outputs = [p.communicate(timeout=timeout) for p in procs]
+        return [(p.returncode, *out) for p, out in zip(procs, outputs)]
+    finally:
+        for p in procs:
+            p.kill()
+
+
+def test_processes_given_other_file_lists_refuse_before_solving(tmp_path):
+    """Process 0 and process 1 with different lists would each solve a share of their own list
+    (half the files never solved): both exit 2 with one line, and nothing is written."""
+    port = _free_port()
+    group = ["--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--join-timeout", "60"]
+    runs = _run_group([_solve_cmd(SET_9_10[:2], tmp_path, *group, "--process-id", "0"),
+                       _solve_cmd(SET_9_10[1:3], tmp_path, *group, "--process-id", "1")])
+    for i, (_, _, err) in enumerate(runs):
+        lines = _error_lines(err)
+        assert len(lines) == 1 and "other instance files or settings" in lines[0], (i, err[-2000:])
+    assert [rc for rc, *_ in runs] == [2, 2]
+    assert not list(tmp_path.glob("*.json")) and not (tmp_path / "summary.csv").exists()
+
+
+def test_peer_that_never_starts_is_one_line_and_nothing_is_solved(tmp_path):
+    port = _free_port()
+    p = subprocess.run(_solve_cmd(SET_9_10[:2], tmp_path / "o", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "3",
+                                  "--process-id", "0", "--join-timeout", "3"),
+                       capture_output=True, text=True, env=ENV, timeout=120)
+    assert p.returncode == 2, p.stderr[-2000:]
+    lines = _error_lines(p.stderr)
+    assert len(lines) == 1 and "1, 2 never joined" in lines[0], p.stderr[-2000:]
+    assert "Traceback" not in p.stderr and not (tmp_path / "o").exists()
+
+
+def test_lost_peer_keeps_what_was_finished_with_its_summary(tmp_path):
+    """Peer 1 (played here by the test over the group protocol) joins with the right digest and
+    disappears: process 0 still writes its share and the summary of it, then exits 3 naming it."""
+    from jaxsat.cli import build_parser
+    from jaxsat.instance import load_instance
+    from jaxsat.parallel.processes import PROTOCOL, run_digest
+    from jaxsat.settings import LAYOUT_ONLY, Settings
+
+    port = _free_port()
+    files = SET_9_10[:3]
+    cmd = _solve_cmd(files, tmp_path, "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", "0")
+    args = build_parser().parse_args(cmd[3:])
+    agreed = {k: v for k, v in Settings.resolve(args.config, vars(args)).as_dict().items() if k not in LAYOUT_ONLY}
+    digest = run_digest([load_instance(f).digest for f in files], agreed)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                peer = socket.create_connection(("127.0.0.1", port), timeout=1)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "process 0 never listened"
+                time.sleep(0.2)
+        peer.sendall(f"{PROTOCOL} hello 1 2 {digest}\n".encode())
+        assert peer.recv(100).decode().strip() == f"{PROTOCOL} ok"
+        peer.close()  # lost before its share is done
+        _, err = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 3, err[-2000:]
+    lines = _error_lines(err)
+    assert len(lines) == 1 and "process(es) 1 of 2 were lost" in lines[0], err[-2000:]
+    written = sorted(p.name for p in tmp_path.glob("*.schedule.json"))
+    assert written == sorted(f"{f.stem}.schedule.json" for f in files[0::2])  # process 0's share
+    assert len((tmp_path / "summary.csv").read_text().splitlines()) == 1 + len(written)
+
+
+def test_listener_that_is_not_a_jaxsat_process_0_is_one_line(tmp_path):
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+
+    def answer():
+        conn, _ = server.accept()
+        conn.recv(1000)
+        conn.sendall(b"HTTP/1.0 400 Bad Request\r\n\r\n")
+        conn.close()
+
+    threading.Thread(target=answer, daemon=True).start()
+    p = subprocess.run(_solve_cmd(SET_9_10[:2], tmp_path / "o", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
+                                  "--process-id", "1", "--join-timeout", "20"),
+                       capture_output=True, text=True, env=ENV, timeout=120)
+    server.close()
+    assert p.returncode == 2, p.stderr[-2000:]
+    lines = _error_lines(p.stderr)
+    assert len(lines) == 1 and "not a jaxsat process 0" in lines[0] and "HTTP/1.0 400" in lines[0], p.stderr[-2000:]
+    assert not (tmp_path / "o").exists()

@@ -1,9 +1,10 @@
 """Every core and every host: device counts, the layout of a batched search over devices, and the
-split of instance files over processes (`jax.distributed`).
+split of instance files over processes (a small TCP protocol of our own).
 
 - `devices`: how many XLA devices (one host device per CPU core by default), fixed before JAX starts;
 - `layout`: a bucket's search sharded over a `Mesh` — instances split, or one instance's rollout lanes;
-- `processes`: `jax.distributed.initialize` and each process's share of the files.
+- `processes`: the group of processes (join, agree on files and settings, report the end) and each
+  process's share of the files.
 """
 
 from .devices import DeviceError, available_cores, configure

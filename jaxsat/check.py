@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InstanceError
-from .instance import Instance, load_instance
+from .instance import Instance, load_instance, short_repr
 from .numerics import TIME_TOL, budget_tolerance
 
 SCHEDULE_FORMAT = "jaxsat.schedule.v1"
@@ -144,7 +144,7 @@ def _check_orbit(inst: Instance, k: int, orbit, seq, bad: list[str]) -> tuple[li
     return chosen, mem, energy
 
 
-_SCHEDULE_KEYS = {"format", "instance", "expected_value", "normalized_value", "orbits", "solver"}
+_SCHEDULE_KEYS = {"format", "instance", "instance_sha256", "expected_value", "normalized_value", "orbits", "solver"}
 _OBSERVATION_KEYS = {"window", "task", "start"}
 
 
@@ -177,8 +177,8 @@ def load_schedule(path) -> dict:
         raise InstanceError(file, "$", f"not valid JSON: {e}") from None
 
     def number(value, where) -> None:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-            raise InstanceError(file, where, f"expected a finite number, got {value!r}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or abs(value) > 1e300 or not math.isfinite(value):
+            raise InstanceError(file, where, f"expected a finite number, got {short_repr(value)}")
 
     if not isinstance(data, dict):
         raise InstanceError(file, "$", "expected an object")
@@ -187,8 +187,9 @@ def load_schedule(path) -> dict:
     for key in ("format", "instance", "orbits"):
         if key not in data:
             raise InstanceError(file, f"$.{key}", "missing")
-    if not isinstance(data["format"], str) or not isinstance(data["instance"], str):
-        raise InstanceError(file, "$.format" if not isinstance(data["format"], str) else "$.instance", "expected a string")
+    for key in ("format", "instance", "instance_sha256"):
+        if key in data and not isinstance(data[key], str):
+            raise InstanceError(file, f"$.{key}", "expected a string")
     for key in ("expected_value", "normalized_value"):
         if key in data:
             number(data[key], f"$.{key}")
@@ -204,8 +205,8 @@ def load_schedule(path) -> dict:
             for key in sorted(obs.keys() ^ _OBSERVATION_KEYS):
                 raise InstanceError(file, f"{where}.{key}", "unknown field" if key in obs else "missing")
             for key in ("window", "task"):
-                if isinstance(obs[key], bool) or not isinstance(obs[key], int):
-                    raise InstanceError(file, f"{where}.{key}", f"expected an integer, got {obs[key]!r}")
+                if isinstance(obs[key], bool) or not isinstance(obs[key], int) or abs(obs[key]) >= 2**62:
+                    raise InstanceError(file, f"{where}.{key}", f"expected an integer index, got {short_repr(obs[key])}")
             number(obs["start"], f"{where}.start")
     return data
 

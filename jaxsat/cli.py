@@ -2,37 +2,45 @@
 
 Parsing, then one short function per command that calls the library. Exit codes: 0 success; 1 a
 schedule failed `check` (or was refused as infeasible), or an experiment cell failed; 2 bad input
-(file, field and reason on one line, nothing written: errors.py); 130 interrupted.
+(file, field and reason on one line, nothing written: errors.py; also an output that could not be
+written: a full disk, a closed pipe); 3 a process of a multi-process run was lost (what was
+finished is written, with its summary); 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from .baselines.exact import EXACT_MODELS
-from .errors import FlagError, InputError
+from .errors import FlagError, InputError, PeerLost
 from .results.folder import RunStatus
 from .settings import POLICIES, RULES, Rule, Settings, flag_name
 
 EXIT_REFUSED = 1
 EXIT_BAD_INPUT = 2
+EXIT_PEER_LOST = 3
 EXIT_INTERRUPTED = 130
 SEED = RULES["seed"]
 # Flags of the other commands, checked after parsing by the same rules as the solve settings:
 # {command: {attribute: rule}}; a bad value is one line naming the flag.
 FLAG_RULES: dict[str, dict[str, Rule]] = {
     "exact": {"time_limit": Rule(float, positive=True), "seed": SEED, "bound_iterations": Rule(int, minimum=0)},
-    "simulate": {"seed": SEED},
+    # a realisation costs 8 bytes of profit kept for the quantiles: 1e8 of them is 0.8 GB
+    "simulate": {"seed": SEED, "draws": Rule(int, minimum=1, maximum=10**8)},
+    "solve": {"join_timeout": Rule(float, positive=True, maximum=86400)},
     "generate": {"seed": SEED},
     "bench": {"c": RULES["c"]},
     "bound": {"iterations": Rule(int, minimum=1)},
-    "import-eosp": {"period": Rule(float, positive=True, nullable=True), "altitude": Rule(float, positive=True, nullable=True),
-                    "slew_rate": Rule(float, positive=True, nullable=True),
-                    **{k: Rule(float, minimum=0, nullable=True) for k in (
+    # physical ranges, wide, but such that every number the importer derives stays finite
+    "import-eosp": {"period": Rule(float, minimum=60, maximum=1e7, nullable=True),
+                    "altitude": Rule(float, positive=True, maximum=1e6, nullable=True),
+                    "slew_rate": Rule(float, minimum=1e-6, maximum=1e6, nullable=True),
+                    **{k: Rule(float, minimum=0, maximum=1e12, nullable=True) for k in (
                         "settle", "slew_energy", "memory_capacity", "memory_rate", "energy_capacity", "energy_rate")}},
 }
 
@@ -70,12 +78,12 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--max-memory", type=float, dest="max_memory", metavar="GIB",
                        help="refuse runs whose estimated search memory exceeds this (default: 75%% of RAM)")
     solve.add_argument("--coordinator", metavar="HOST:PORT",
-                       help="multi-process run: the jax.distributed coordinator (process 0 listens there); see docs/scale-out.md")
+                       help="multi-process run: process 0 listens there, the others connect to it; see docs/scale-out.md")
     solve.add_argument("--num-processes", type=int, dest="num_processes", metavar="P", help="processes in the run")
     solve.add_argument("--process-id", type=int, dest="process_id", metavar="I",
                        help="this process (0..P-1): it solves files I, I+P, I+2P, ...")
     solve.add_argument("--join-timeout", type=float, dest="join_timeout", default=60.0, metavar="SECONDS",
-                       help="how long a process waits for the coordinator before giving up (default 60)")
+                       help="how long process 0 waits for every peer to join, and a peer for process 0, before giving up (default 60)")
     solve.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
     solve.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
 
@@ -179,6 +187,50 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Every path a command writes, checked before it does any work (results/files.py): (attribute,
+# flag, "file" / "figure" / "folder"); and the paths it reads, which no output may be.
+OUTPUTS: dict[str, tuple[tuple[str, str, str], ...]] = {
+    "solve": (("out", "--out", "folder"),), "greedy": (("out", "--out", "folder"),),
+    "experiment": (("out", "--out", "folder"),), "generate": (("out", "--out", "folder"),),
+    "exact": (("out", "--out", "file"),), "import-eosp": (("out", "--out", "file"),),
+    "simulate": (("out", "--out", "file"), ("plot", "--plot", "figure")), "plot": (("out", "--out", "figure"),),
+}
+INPUTS = {"solve": ("files", "config"), "greedy": ("files",), "experiment": ("config",), "exact": ("instance", "hint"),
+          "import-eosp": ("file",), "simulate": ("schedule", "instance"), "plot": ("schedule", "instance")}
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse a bad output path of this command (OUTPUTS) with one line, before any work: a folder
+    or file in the way, a dangling symlink, an unwritable place, a name too long, a figure suffix
+    we cannot write, an input file, or another output of the same command."""
+    from .results.files import check_output_file, check_output_folder
+
+    inputs: list[Path] = []
+    for attr in INPUTS.get(args.command, ()):
+        value = getattr(args, attr)
+        inputs += value if isinstance(value, list) else [value] if value is not None else []
+    for attr, flag, kind in OUTPUTS.get(args.command, ()):
+        path = getattr(args, attr)
+        if path is None:
+            continue
+        if kind == "folder":
+            names = _generated_names(args) if args.command == "generate" else []
+            check_output_folder(path, names, inputs, flag)
+        elif kind == "figure":
+            from .viz.figures import FIGURE_SUFFIXES
+
+            check_output_file(path, flag, inputs, FIGURE_SUFFIXES)
+        else:
+            check_output_file(path, flag, inputs)
+        inputs.append(path)  # two outputs of one command must differ too
+
+
+def _generated_names(args: argparse.Namespace) -> list[str]:
+    from .generate import SETS, set_file_names
+
+    return set_file_names(args.set_name, args.count, args.seed) if args.set_name in SETS else []
+
+
 def check_flags(args: argparse.Namespace) -> None:
     """The non-solve commands' numeric flags, by FLAG_RULES (solve's are checked by Settings)."""
     for key, rule in FLAG_RULES.get(args.command, {}).items():
@@ -197,15 +249,42 @@ def main(argv: list[str] | None = None) -> int:
         enable_compilation_cache()
     try:
         check_flags(args)
-        return COMMANDS[args.command](args, status)
+        check_outputs(args)
+        code = COMMANDS[args.command](args, status)
+        sys.stdout.flush()  # a full disk or a closed pipe is found here, not in the interpreter's exit
+        return code
     except InputError as e:
         print(f"jaxsat: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Refused:
         return EXIT_REFUSED
+    except PeerLost as e:
+        print(f"jaxsat: error: {e}", file=sys.stderr)
+        return EXIT_PEER_LOST
     except KeyboardInterrupt:
         print(f"\njaxsat: interrupted; {status.note}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # `jaxsat ... | head`: what was written stays written
+        _drop_stdout()
+        print(f"jaxsat: error: stdout: the reader closed the pipe; {status.note}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as e:  # printing to a full disk; file writes are OutputErrors already
+        _drop_stdout()
+        print(f"jaxsat: error: {e.filename or 'stdout'}: {e.strerror or e}; {status.note}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def _drop_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's last flush of a broken stdout does not
+    print a second error."""
+    try:
+        sys.stdout.flush()
+    except OSError:
+        pass
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a file (tests capture it)
+        pass
 
 
 def require(module: str, command: str, extra: str) -> None:
@@ -277,10 +356,9 @@ def cmd_exact(args, status: RunStatus) -> int:
     require("ortools", "exact", "exact")
     from .bound.rows import start_bound
     from .instance import load_instance
-    from .results.files import check_output_file, write_json
+    from .results.files import write_json
 
     inst = load_instance(args.instance)
-    check_output_file(args.out, "--out")
     hint = [[o["window"] for o in seq] for seq in feasible(args.instance, args.hint)[1]["orbits"]] if args.hint else None
     lagrangian = start_bound(inst, hint, args.bound_iterations)
     r = _solve_exact(args, inst, hint, {"lagrangian_bound": lagrangian})
@@ -303,11 +381,9 @@ def cmd_experiment(args, status: RunStatus) -> int:
     require("ortools", "experiment", "exact")
     require("matplotlib", "experiment", "plot")
     from .experiments import load_experiment, load_sets, run_experiment
-    from .results.files import check_output_folder
     from .solve import start_devices
 
     cfg = load_experiment(args.config, quick=args.quick)
-    check_output_folder(args.out, [])
     sets = load_sets(cfg)  # every instance file is validated before any cell runs
     cfg = {**cfg, "devices": start_devices("experiment", args.devices)}  # a layout: the same rows on any number
     status.note = f"{args.out / 'cells.csv'} holds every finished cell; re-run with --resume for the rest"
@@ -332,7 +408,7 @@ def cmd_greedy(args, status: RunStatus) -> int:
     from .baselines.greedy import solve_greedy
     from .results import load_all, write_results
 
-    instances = load_all(args.files, args.out)
+    instances = load_all(args.files, args.out, args.normalize, force=True)  # greedy rewrites its files
     write_results([solve_greedy(inst) for inst in instances], args.out, args.normalize, {"solver": "greedy"}, status)
     return 0
 
@@ -365,8 +441,9 @@ def cmd_simulate(args, status: RunStatus) -> int:
 
 def cmd_plot(args, status: RunStatus) -> int:
     require("matplotlib", "plot", "plot")
-    inst, schedule, report = feasible(args.instance, args.schedule)
     from .viz import plot_gantt
+
+    inst, schedule, report = feasible(args.instance, args.schedule)
 
     plot_gantt(inst, schedule, report, args.out, orbit_range(args.orbits, inst.num_orbits))
     print(f"wrote {args.out}")

@@ -108,13 +108,22 @@ def generate_instance(set_name: str, index: int, seed: int) -> Instance:
                 slew_energy=slew,
             )
         )
-    return Instance(name=f"{set_name}_s{seed}_{index:02d}", profit=profit, orbits=tuple(orbits))
+    return Instance(name=instance_name(set_name, seed, index), profit=profit, orbits=tuple(orbits))
 
 
 def require_known_set(name: str) -> None:
     """A set shape of SETS, or one line naming the flag and the known shapes."""
     if name not in SETS:
         raise FlagError("--set", name, f"unknown set (known: {', '.join(SETS)})")
+
+
+def instance_name(set_name: str, seed: int, index: int) -> str:
+    return f"{set_name}_s{seed}_{index:02d}"
+
+
+def set_file_names(set_name: str, count: int, seed: int) -> list[str]:
+    """The files `write_set` writes."""
+    return [f"{instance_name(set_name, seed, i)}.json" for i in range(count)]
 
 
 def write_set(set_name: str, count: int, seed: int, out: Path) -> None:

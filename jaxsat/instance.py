@@ -10,6 +10,7 @@ produces schedules that are "feasible" for a problem nobody posed. Every failure
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ from .errors import InstanceError
 from .numerics import MAX_ABS_TIME, TIME_TOL
 
 FORMAT = "jaxsat.instance.v1"
-MAX_NAME_BYTES = 240  # a file name's limit is 255 bytes; room for the temporary file's prefix and suffix
+MAX_NAME_BYTES = 240  # a file name's limit is 255 bytes; room for the longest suffix written beside it
 
 _TOP_KEYS = {"format", "name", "profit", "orbits"}
 # task_labels: the tasks' names in the source (e.g. "request 17"), for reports; provenance: where an
@@ -93,6 +94,24 @@ class Instance:
     def max_windows(self) -> int:
         return max((o.num_windows for o in self.orbits), default=0)
 
+    @cached_property
+    def digest(self) -> str:
+        """SHA-256 of the content (name, profits, labels, every orbit's numbers), not of the file's
+        bytes: a schedule records it, and a re-run reuses a schedule only for the same content."""
+        h = hashlib.sha256()
+
+        def add(*parts) -> None:
+            for part in parts:
+                data = np.ascontiguousarray(part, dtype=np.float64).tobytes() if isinstance(part, (np.ndarray, float, int)) \
+                    else json.dumps(part).encode()
+                h.update(len(data).to_bytes(8, "little") + data)  # length-prefixed: no two contents share a stream
+
+        add(self.name, self.profit, list(self.task_labels) if self.task_labels is not None else None)
+        for o in self.orbits:
+            add(o.label, o.memory_capacity, o.memory_rate, o.energy_capacity, o.energy_rate, o.task, o.start, o.end,
+                o.duration, o.latest_start, o.p, o.setup_time, o.slew_energy)
+        return h.hexdigest()
+
 
 class _Reader:
     """Walks the parsed JSON, tracking the JSON path for error messages."""
@@ -120,9 +139,9 @@ class _Reader:
         except OverflowError:  # an integer with hundreds of digits
             x = math.inf
         if not math.isfinite(x):
-            self.fail(path, f"must be finite, got {value!r}")
+            self.fail(path, f"must be finite, got {short_repr(value)}")
         if minimum is not None and x < minimum:
-            self.fail(path, f"must be >= {minimum:g}, got {value!r}")
+            self.fail(path, f"must be >= {minimum:g}, got {short_repr(value)}")
         return x
 
     def time(self, value: Any, path: str) -> float:
@@ -136,12 +155,16 @@ class _Reader:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 return int(value)
-            self.fail(path, f"expected an integer, got {_kind(value)} {value!r}")
+            self.fail(path, f"expected an integer, got {_kind(value)} {short_repr(value)}")
         return int(value)
 
     def string(self, value: Any, path: str) -> str:
         if not isinstance(value, str):
             self.fail(path, f"expected a string, got {_kind(value)}")
+        try:
+            value.encode("utf-8")
+        except UnicodeEncodeError:  # JSON allows "\ud800"; no file name, CSV or plot can hold it
+            self.fail(path, f"not valid Unicode (a lone surrogate) in {value!r}")
         return value
 
     def strings(self, value: Any, path: str) -> list[str]:
@@ -159,7 +182,10 @@ class _Reader:
         if all(isinstance(row, list) and len(row) == size for row in rows) and not any(
             type(x) not in (int, float) for row in rows for x in row
         ):
-            out = np.array(rows, dtype=np.float64).reshape(size, size)
+            try:
+                out = np.array(rows, dtype=np.float64).reshape(size, size)
+            except OverflowError:  # an integer with hundreds of digits: the walk below names it
+                out = np.full((size, size), np.inf)
             if np.all(np.isfinite(out)) and np.all(out >= 0):
                 return out  # fast path; otherwise the walk below names the bad entry
         out = np.zeros((size, size))
@@ -170,6 +196,12 @@ class _Reader:
             for b, x in enumerate(row):
                 out[a, b] = self.number(x, f"{path}[{a}][{b}]", minimum=0.0)
         return out
+
+
+def short_repr(value: Any, limit: int = 40) -> str:
+    """`repr(value)`, cut to `limit` characters for messages (an integer may have 400 digits)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[:limit - 12]}...({len(text)} chars)"
 
 
 def _kind(value: Any) -> str:
@@ -189,6 +221,7 @@ def parse_instance(data: Any, file: str = "<memory>") -> Instance:
     name = top["name"]
     if not isinstance(name, str) or not name.strip():
         r.fail("$.name", f"expected a non-empty string, got {_kind(name)}")
+    r.string(name, "$.name")
     if any(ch in name for ch in '/\\\0') or name in {".", ".."}:
         r.fail("$.name", f"must be usable as a file name, got {name!r}")
     if len((name + ".schedule.json").encode()) > MAX_NAME_BYTES:  # every output file is named after it
@@ -278,14 +311,25 @@ def _parse_orbit(r: _Reader, value: Any, path: str, n: int) -> Orbit:
     )
 
 
-def read_text(path: str | Path) -> str:
-    """An input file's UTF-8 text; an unreadable or non-UTF-8 file is an InstanceError naming it."""
+def read_bytes(path: str | Path) -> bytes:
+    """An input file's bytes, read once (a pipe or FIFO can be read only once); an unreadable one
+    is an InstanceError naming it."""
     try:
-        return Path(path).read_text(encoding="utf-8")
+        return Path(path).read_bytes()
     except OSError as e:
         raise InstanceError(str(path), "$", f"cannot read: {e.strerror or e}") from None
+
+
+def decode_text(path: str | Path, data: bytes) -> str:
+    try:
+        return data.decode("utf-8")
     except UnicodeDecodeError:
         raise InstanceError(str(path), "$", "not UTF-8 text") from None
+
+
+def read_text(path: str | Path) -> str:
+    """An input file's UTF-8 text; an unreadable or non-UTF-8 file is an InstanceError naming it."""
+    return decode_text(path, read_bytes(path))
 
 
 def load_instance(path: str | Path) -> Instance:

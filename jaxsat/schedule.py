@@ -87,6 +87,7 @@ def schedule_document(inst: Instance, plan: Plan, value: float, solver: dict) ->
     return {
         "format": SCHEDULE_FORMAT,
         "instance": inst.name,
+        "instance_sha256": inst.digest,  # the content it was made for (a re-run reuses it only for the same)
         "expected_value": value,
         "orbits": [
             [{"window": j, "task": int(orbit.task[j]), "start": start} for j, start in seq]

@@ -26,6 +26,7 @@ from .errors import ConfigError, FlagError, InputError
 WARM_STARTS = ("greedy", "none")
 IMPROVERS = ("recreate", "orbits", "none")
 SEED_LIMIT = 2**32
+INT_MAX = 2**31 - 1  # the largest count a setting may hold
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,8 @@ class Rule:
             raise ValueError(f"must be {what} in {self.minimum or 0:g}..{self.limit_text}, got {value}")
         if self.maximum is not None and value > self.maximum:
             raise ValueError(f"must be <= {self.maximum:g}, got {value}")
+        if self.kind is int and self.limit is None and value > INT_MAX:  # counts reach compiled code as int32
+            raise ValueError(f"must be <= 2^31-1, got {value}")
         if self.minimum is not None and value < self.minimum:
             raise ValueError(f"must be >= {self.minimum:g}, got {value}")
         return float(value) if numeric else value
@@ -223,3 +226,5 @@ def read_toml(path: str | Path) -> dict:
         raise ConfigError(str(path), "$", "not UTF-8 text") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(str(path), "$", f"not valid TOML: {e}") from None
+    except RecursionError:
+        raise ConfigError(str(path), "$", "nested too deeply to be a settings file") from None

@@ -154,16 +154,20 @@ class _Lines:
         return x
 
 
-def read_eosp(path: str | Path) -> EospFile:
-    """Parse an EOSP `.pb` file; raises InstanceError(file, "line N", reason) on any malformed line."""
+def read_eosp(path: str | Path, text: str | None = None) -> EospFile:
+    """Parse an EOSP `.pb` file (`text`: its content, where the caller has read it already, e.g.
+    from a pipe); raises InstanceError(file, "line N", reason) on any malformed line."""
     file = str(path)
-    src = _Lines(file, read_text(path))
+    src = _Lines(file, read_text(path) if text is None else text)
     line, fields = src.next("NUMBER_OF_REQUESTS")
     if len(fields) != 1:
         src.fail(line, f"NUMBER_OF_REQUESTS: expected one integer, got {len(fields)} fields")
     count = src.integer(fields[0], line, "NUMBER_OF_REQUESTS")
+    if count < 0:
+        src.fail(line, f"NUMBER_OF_REQUESTS: must be >= 0, got {count}")
     requests = []
     seen_ids: set[int] = set()
+    seen_obs: dict[int, int] = {}  # observation id -> the line it was first read on
     for _ in range(count):
         line, fields = src.next(f"request {len(requests) + 1} of {count}")
         if len(fields) != 3:
@@ -179,19 +183,44 @@ def read_eosp(path: str | Path) -> EospFile:
             src.fail(line, f"NUMBER_OF_OBSERVATIONS: must be >= 0, got {n_obs}")
         seen_ids.add(rid)
         obs = tuple(_observation(src, kind, rid, i, n_obs) for i in range(n_obs))
+        for o in obs:
+            if o.obs_id in seen_obs:
+                src.fail(o.line, f"OBSERVATION_ID {o.obs_id} appears twice (first on line {seen_obs[o.obs_id]})")
+            seen_obs[o.obs_id] = o.line
         requests.append(Request(rid, kind, obs))
     line, fields = src.next("NUMBER_OF_DOWNLOAD_OPPORTUNITIES")
     if len(fields) != 1:
         src.fail(line, f"NUMBER_OF_DOWNLOAD_OPPORTUNITIES: expected one integer, got {len(fields)} fields")
     downloads = src.integer(fields[0], line, "NUMBER_OF_DOWNLOAD_OPPORTUNITIES")
+    if downloads < 0:
+        src.fail(line, f"NUMBER_OF_DOWNLOAD_OPPORTUNITIES: must be >= 0, got {downloads}")
+    seen_downloads: set[int] = set()
     for i in range(downloads):
         line, fields = src.next(f"download opportunity {i + 1} of {downloads}")
-        if len(fields) != _DOWNLOAD_FIELDS:
-            src.fail(line, f"download opportunity: expected {_DOWNLOAD_FIELDS} fields, got {len(fields)}")
-        for text, name in zip(fields, ("DOWNLOAD_ID", "SATELLITE_ID", "WINDOW_START", "WINDOW_END")):
-            src.number(text, line, name)
+        _download(src, line, fields, seen_downloads)
     src.rest_is_blank()
     return EospFile(file, tuple(requests), downloads)
+
+
+def _download(src: _Lines, line: int, fields: list[str], seen: set[int]) -> None:
+    """A download opportunity: DOWNLOAD_ID,SATELLITE_ID,WINDOW_START,WINDOW_END,LATITUDE,LONGITUDE,ALTITUDE.
+    Not modelled (module doc), but validated like every other line."""
+    if len(fields) != _DOWNLOAD_FIELDS:
+        src.fail(line, f"download opportunity: expected {_DOWNLOAD_FIELDS} fields, got {len(fields)}")
+    did = src.integer(fields[0], line, "DOWNLOAD_ID")
+    if did in seen:
+        src.fail(line, f"DOWNLOAD_ID {did} appears twice")
+    seen.add(did)
+    if src.integer(fields[1], line, "SATELLITE_ID") < 0:
+        src.fail(line, f"SATELLITE_ID: must be >= 0, got {fields[1]}")
+    start, end = src.number(fields[2], line, "WINDOW_START"), src.number(fields[3], line, "WINDOW_END")
+    if end < start:
+        src.fail(line, f"WINDOW_END {fields[3]} is before WINDOW_START {fields[2]}")
+    if not -90 <= src.number(fields[4], line, "LATITUDE") <= 90:
+        src.fail(line, f"LATITUDE {fields[4]} is outside [-90, 90]")
+    if not -360 <= src.number(fields[5], line, "LONGITUDE") <= 360:
+        src.fail(line, f"LONGITUDE {fields[5]} is outside [-360, 360]")
+    src.number(fields[6], line, "ALTITUDE")
 
 
 def _observation(src: _Lines, kind: str, rid: int, i: int, n_obs: int) -> Observation:

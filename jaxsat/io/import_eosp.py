@@ -8,7 +8,7 @@ import hashlib
 import json
 from pathlib import Path
 
-from ..instance import parse_instance
+from ..instance import decode_text, parse_instance, read_bytes
 from ..provenance import package_version
 from ..results.files import write_atomic
 from .attitude import AttitudeModel
@@ -20,13 +20,14 @@ def import_eosp(file: Path, out: Path, name: str | None = None, profit: float | 
                 keep_zero_score: bool = False) -> ImportReport:
     """Write `file` (.pb) as a `jaxsat.instance.v1` file at `out`; returns what the import did."""
     budgets = budgets or Budgets()
-    eosp = read_eosp(file)
+    raw = read_bytes(file)  # once: the provenance hashes exactly what was parsed, and pipes work
+    eosp = read_eosp(file, decode_text(file, raw))
     data, report = eosp_instance(eosp, name or file.name.removesuffix(".pb"), profit=profit, period=period,
                                  attitude=attitude or AttitudeModel(), budgets=budgets, keep_zero_score=keep_zero_score)
     data["provenance"] = {
         "importer": "jaxsat import-eosp",
         "source": file.name,
-        "source_sha256": hashlib.sha256(file.read_bytes()).hexdigest(),
+        "source_sha256": hashlib.sha256(raw).hexdigest(),
         "jaxsat": package_version("jaxsat"),
         "period_s": report.period_s,
         "attitude": dataclasses.asdict(report.attitude),

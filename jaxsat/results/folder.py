@@ -1,9 +1,12 @@
 """An output folder of schedules: what may be reused, what is written, and what the user is told.
 
 A folder holds `<name>.schedule.json` per instance (each one passed the checker) and `summary.csv`
-rebuilt from all of them. A re-run into the folder skips every instance whose schedule was made
-with the same settings and still passes the checker, refuses one made with other settings (naming
-the setting; `force` re-solves), and removes the temporary files a killed run left.
+rebuilt from all of them. Before any work, every schedule file already there must be one of ours
+(a foreign `*.schedule.json` is refused, naming it) on this run's scale (normalized values or
+raw, never both: summary.csv would mix them). A re-run into the folder skips every instance whose
+schedule was made for the same instance content (its SHA-256) with the same settings and still
+passes the checker, re-solves one whose instance changed, refuses one made with other settings
+(naming the setting; `force` re-solves), and removes the temporary files a killed run left.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..check import check_schedule
+from ..check import SCHEDULE_FORMAT, check_schedule, load_schedule
 from ..errors import InstanceError, OutputError
 from ..instance import Instance, load_instance
 from ..problem import BUCKET_STEP, MAX_ACTIONS, bucket_shape
@@ -29,8 +32,9 @@ class RunStatus:
     note: str = "nothing was written"
 
 
-def load_all(files: Sequence[Path], out: Path) -> list[Instance]:
-    """Every instance file loaded and validated, and the output folder checked, before any work."""
+def load_all(files: Sequence[Path], out: Path, normalize: bool, force: bool = False) -> list[Instance]:
+    """Every instance file loaded and validated, and the output folder and the schedules already in
+    it checked (`check_folder_files`), before any work."""
     instances = [load_instance(f) for f in files]
     seen: dict[str, Path] = {}
     for f, inst in zip(files, instances):
@@ -41,16 +45,45 @@ def load_all(files: Sequence[Path], out: Path) -> list[Instance]:
         if windows + 1 > MAX_ACTIONS:
             raise InstanceError(str(f), "$.orbits", f"an orbit has {inst.max_windows} windows (padded to {windows}); "
                                 f"at most {MAX_ACTIONS - BUCKET_STEP} per orbit are supported")
-    check_output_folder(out, [inst.name for inst in instances])
+    names = [f"{inst.name}.schedule.json" for inst in instances]
+    check_output_folder(out, names + ["summary.csv"], files)
+    check_folder_files(out, normalize, set(names) if force else set())
     return instances
 
 
-def reusable(instances: Sequence[Instance], out: Path, settings: Settings, force: bool) -> tuple[list[Instance], int]:
-    """(instances still to solve, number reused): an instance whose schedule in `out` was made with
-    these settings and still passes the checker against it is skipped; one made with other settings
-    is an error naming the setting, unless `force`."""
+def check_folder_files(out: Path, normalize: bool, replaced: set[str]) -> None:
+    """Refuse, before any work, a folder whose `*.schedule.json` files (other than `replaced`,
+    which this run rewrites) are not all jaxsat schedules, or hold values on the other scale
+    (normalized where this run writes raw values, or the reverse)."""
+    if not Path(out).is_dir():
+        return
+    this_run = "normalized" if normalize else "raw (not normalized)"
+    for path in sorted(Path(out).glob("*.schedule.json")):
+        if path.name in replaced:
+            continue
+        try:
+            doc = load_schedule(path)
+            ours = doc["format"] == SCHEDULE_FORMAT and isinstance(doc.get("solver"), dict) and "expected_value" in doc
+        except InstanceError as e:
+            raise OutputError(str(path), "--out", f"not a jaxsat schedule ({e.path}: {e.message}); "
+                              "move it away or choose another folder") from None
+        if not ours:
+            raise OutputError(str(path), "--out", "not a jaxsat schedule (format, solver or expected_value); "
+                              "move it away or choose another folder")
+        if ("normalized_value" in doc) != normalize:
+            held = "normalized" if "normalized_value" in doc else "raw (not normalized)"
+            raise OutputError(str(path), "--out", f"holds {held} values and this run writes {this_run} ones: "
+                              "summary.csv would mix them; choose another folder")
+
+
+def reusable(instances: Sequence[Instance], out: Path, settings: Settings, force: bool) -> tuple[list[Instance], int, int]:
+    """(instances still to solve, number reused, number re-solved because their instance changed):
+    an instance whose schedule in `out` was made for this content with these settings and still
+    passes the checker against it is skipped; one made for other content (or before schedules
+    recorded it) is solved again; one made with other settings is an error naming the setting,
+    unless `force`."""
     wanted = settings.as_dict()
-    todo, reused = [], 0
+    todo, reused, changed = [], 0, 0
     for inst in instances:
         path = out / f"{inst.name}.schedule.json"
         if force or not path.is_file():
@@ -62,17 +95,20 @@ def reusable(instances: Sequence[Instance], out: Path, settings: Settings, force
         except (OSError, ValueError, KeyError, TypeError):
             todo.append(inst)  # not one of ours, or damaged: solve again and replace it
             continue
-        # normalize only adds a field; the device layout never changes a schedule
-        changed = sorted(k for k in wanted if k not in ("normalize", *LAYOUT_ONLY) and before.get(k) != wanted[k])
-        if changed:
-            k = changed[0]
+        # the device layout never changes a schedule; everything else may (normalize: the value written)
+        differ = sorted(k for k in wanted if k not in LAYOUT_ONLY and before.get(k) != wanted[k])
+        if differ:
+            k = differ[0]
             raise OutputError(str(path), f"solver.config.{k}",
                               f"made with {k} = {before.get(k)!r}, this run has {wanted[k]!r}; use --force to re-solve")
-        if check_schedule(inst, doc).feasible:
+        if doc.get("instance_sha256") != inst.digest:
+            changed += 1
+            todo.append(inst)
+        elif check_schedule(inst, doc).feasible:
             reused += 1
         else:
             todo.append(inst)
-    return todo, reused
+    return todo, reused, changed
 
 
 def write_results(results, out: Path, normalize: bool, config: dict, status: RunStatus, reused: int = 0,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .figures import pyplot, save_png
+from .figures import pyplot, save_figure
 
 
 def plot_percent_bars(out: Path, title: str, set_names: list[str], series: dict[str, list[float | None]]) -> None:
@@ -23,4 +23,4 @@ def plot_percent_bars(out: Path, title: str, set_names: list[str], series: dict[
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    save_png(fig, out)
+    save_figure(fig, out)

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..check import CheckReport
 from ..instance import Instance
-from .figures import pyplot, save_png
+from .figures import pyplot, save_figure
 
 ROW_HEIGHT_IN = 0.32  # figure inches per orbit row
 
@@ -75,4 +75,4 @@ def plot_gantt(inst: Instance, schedule: dict, report: CheckReport, out: Path, o
               loc="lower right", fontsize=7, framealpha=0.9)
     bar = fig.colorbar(cm.ScalarMappable(norm=norm, cmap=cmap), ax=[ax, usage], pad=0.01, fraction=0.02)
     bar.set_label("p of a chosen observation (cloud-free probability)")
-    save_png(fig, out)
+    save_figure(fig, out)

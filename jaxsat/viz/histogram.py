@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..clouds import Realisations
-from .figures import pyplot, save_png
+from .figures import pyplot, save_figure
 
 
 def plot_histogram(r: Realisations, out: Path, title: str) -> None:
@@ -15,8 +15,9 @@ def plot_histogram(r: Realisations, out: Path, title: str) -> None:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     values = np.unique(r.profits)
-    # integer-valued profits (the usual case) get one bar per value; others 60 bins
-    bins = np.arange(values.min() - 0.5, values.max() + 1.5) if np.all(values == np.round(values)) and values.size < 200 else 60
+    # integer-valued profits over a short range (the usual case) get one bar per value; others 60 bins
+    one_per_value = np.all(values == np.round(values)) and values.max() - values.min() < 200
+    bins = np.arange(values.min() - 0.5, values.max() + 1.5) if one_per_value else 60
     ax.hist(r.profits, bins=bins, color="tab:blue", alpha=0.75)
     ax.axvline(r.expected_value, color="black", linewidth=1.5, label=f"expected value {r.expected_value:.3f}")
     for q, v in r.quantiles().items():
@@ -26,4 +27,4 @@ def plot_histogram(r: Realisations, out: Path, title: str) -> None:
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    save_png(fig, out)
+    save_figure(fig, out)

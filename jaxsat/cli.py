@@ -29,16 +29,17 @@ SEED = RULES["seed"]
 # Flags of the other commands, checked after parsing by the same rules as the solve settings:
 # {command: {attribute: rule}}; a bad value is one line naming the flag.
 FLAG_RULES: dict[str, dict[str, Rule]] = {
-    "exact": {"time_limit": Rule(float, positive=True), "seed": SEED, "bound_iterations": Rule(int, minimum=0)},
+    "exact": {"time_limit": Rule(float, positive=True), "seed": SEED, "bound_iterations": Rule(int, minimum=0),
+              "workers": Rule(int, minimum=1, maximum=256)},  # flow runs one process per worker
     # a realisation costs 8 bytes of profit kept for the quantiles: 1e8 of them is 0.8 GB
-    "simulate": {"seed": SEED, "draws": Rule(int, minimum=1, maximum=10**8)},
-    "solve": {"join_timeout": Rule(float, positive=True, maximum=86400)},
-    "generate": {"seed": SEED},
-    "bench": {"c": RULES["c"]},
+    "simulate": {"seed": SEED, "draws": Rule(int, minimum=1, maximum=10**8), "tasks": Rule(int, minimum=-1)},
+    "solve": {"join_timeout": Rule(float, positive=True, maximum=86400), "max_memory": Rule(float, positive=True, nullable=True)},
+    "generate": {"seed": SEED, "count": Rule(int, minimum=1, maximum=100_000)},
+    "bench": {"c": RULES["c"], **{k: Rule(int, minimum=1, nullable=True) for k in ("instances", "batch_rollouts", "simulations", "repeats")}},
     "bound": {"iterations": Rule(int, minimum=1)},
     # physical ranges, wide, but such that every number the importer derives stays finite
     "import-eosp": {"period": Rule(float, minimum=60, maximum=1e7, nullable=True),
-                    "altitude": Rule(float, positive=True, maximum=1e6, nullable=True),
+                    "altitude": Rule(float, minimum=1, maximum=1e6, nullable=True),
                     "slew_rate": Rule(float, minimum=1e-6, maximum=1e6, nullable=True),
                     **{k: Rule(float, minimum=0, maximum=1e12, nullable=True) for k in (
                         "settle", "slew_energy", "memory_capacity", "memory_rate", "energy_capacity", "energy_rate")}},
@@ -52,6 +53,17 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _path(text: str) -> Path:
+    """A path argument: not empty, no NUL byte, and encodable for the file system."""
+    if not text or "\0" in text:
+        raise argparse.ArgumentTypeError(f"expected a path, got {text!r}")
+    try:
+        os.fsencode(text)
+    except UnicodeEncodeError:
+        raise argparse.ArgumentTypeError(f"not a valid file name: {text!r}") from None
+    return Path(text)
+
+
 def _add_settings(parser: argparse.ArgumentParser) -> None:
     """One flag per solve setting (settings.py), with its choices and help from the same place."""
     types = {int: int, float: float, str: str}
@@ -63,13 +75,22 @@ def _add_settings(parser: argparse.ArgumentParser) -> None:
                                 metavar="SECONDS" if key == "time_limit" else None, help=rule.help or None)
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with its usage errors on one line, like every other bad input: `jaxsat: error:
+    jaxsat solve: --seed: invalid int value: 'x'`, exit 2 (`--help` still prints the usage)."""
+
+    def error(self, message: str):
+        error_line(f"{self.prog}: {message}")
+        sys.exit(EXIT_BAD_INPUT)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="jaxsat", description=__doc__.splitlines()[0])
+    parser = Parser(prog="jaxsat", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     solve = sub.add_parser("solve", help="schedule instance files with batched MCTS")
-    solve.add_argument("files", nargs="+", type=Path, help="jaxsat.instance.v1 files")
-    solve.add_argument("--config", type=Path, help="TOML file with a [solve] table (see configs/)")
+    solve.add_argument("files", nargs="+", type=_path, help="jaxsat.instance.v1 files")
+    solve.add_argument("--config", type=_path, help="TOML file with a [solve] table (see configs/)")
     _add_settings(solve)
     solve.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     solve.add_argument("--force", action="store_true",
@@ -84,15 +105,15 @@ def build_parser() -> argparse.ArgumentParser:
                        help="this process (0..P-1): it solves files I, I+P, I+2P, ...")
     solve.add_argument("--join-timeout", type=float, dest="join_timeout", default=60.0, metavar="SECONDS",
                        help="how long process 0 waits for every peer to join, and a peer for process 0, before giving up (default 60)")
-    solve.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    solve.add_argument("--out", type=_path, default=Path("results"), help="output folder (default: results)")
     solve.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
 
     check = sub.add_parser("check", help="check a schedule against its instance (NumPy, float64)")
-    check.add_argument("instance", type=Path)
-    check.add_argument("schedule", type=Path)
+    check.add_argument("instance", type=_path)
+    check.add_argument("schedule", type=_path)
 
     bench = sub.add_parser("bench", help="rollouts per second: kernel, full search, stock mctx")
-    bench.add_argument("files", nargs="*", type=Path, help="instance files (or use --set)")
+    bench.add_argument("files", nargs="*", type=_path, help="instance files (or use --set)")
     bench.add_argument("--set", dest="set_name", help="generate the instances of this set in memory (e.g. 15-500)")
     bench.add_argument("--instances", type=_positive_int, default=None, help="instances per batch (K; default: the files given, or 1 for --set)")
     bench.add_argument("--batch-rollouts", type=_positive_int, dest="batch_rollouts", default=512)
@@ -107,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
 
     exact = sub.add_parser("exact", help="solve one instance with OR-Tools (CP-SAT, or SCIP for the flow model): optimum or bound")
-    exact.add_argument("instance", type=Path)
+    exact.add_argument("instance", type=_path)
     exact.add_argument("--time-limit", type=float, default=60.0, help="wall-clock seconds (see --deterministic)")
     exact.add_argument("--deterministic", action="store_true",
                        help="count the limit in CP-SAT's deterministic time: reproducible even when stopped by it "
@@ -117,26 +138,26 @@ def build_parser() -> argparse.ArgumentParser:
                        help="orbit model: enumerated window sets (CP-SAT; small orbits), a flow through the window "
                             "graph (SCIP; fixed windows) or a circuit (CP-SAT; any orbit); auto picks flow, else sets, else circuit")
     exact.add_argument("--seed", type=int, default=0)
-    exact.add_argument("--hint", type=Path, metavar="SCHEDULE",
+    exact.add_argument("--hint", type=_path, metavar="SCHEDULE",
                        help="a checked schedule (e.g. greedy's or solve's) that the solver tries first: it starts from that value")
     exact.add_argument("--bound-iterations", type=int, default=300,
                        help="subgradient steps of the Lagrangian bound printed beside the solver's (0: none)")
-    exact.add_argument("--out", type=Path, required=True, help="schedule file to write")
+    exact.add_argument("--out", type=_path, required=True, help="schedule file to write")
 
     bound = sub.add_parser("bound", help="an upper bound on each instance's expected profit (Lagrangian decomposition, JAX)")
-    bound.add_argument("files", nargs="+", type=Path, help="jaxsat.instance.v1 files")
+    bound.add_argument("files", nargs="+", type=_path, help="jaxsat.instance.v1 files")
     bound.add_argument("--iterations", type=int, default=300, help="subgradient steps (default 300)")
-    bound.add_argument("--schedules", type=Path, metavar="DIR",
+    bound.add_argument("--schedules", type=_path, metavar="DIR",
                        help="a solve output folder: its schedules start the prices, and their gap is printed (default: greedy's)")
 
     greedy = sub.add_parser("greedy", help="greedy insertion baseline (see jaxsat/baselines/greedy.py)")
-    greedy.add_argument("files", nargs="+", type=Path)
+    greedy.add_argument("files", nargs="+", type=_path)
     greedy.add_argument("--normalize", action="store_true")
-    greedy.add_argument("--out", type=Path, default=Path("results"))
+    greedy.add_argument("--out", type=_path, default=Path("results"))
 
     experiment = sub.add_parser("experiment", help="re-run the paper's tables and figures (see configs/experiments/)")
-    experiment.add_argument("config", type=Path, help="experiment TOML file, e.g. configs/experiments/paper.toml")
-    experiment.add_argument("--out", type=Path, required=True, help="output folder (tables, figures, schedules)")
+    experiment.add_argument("config", type=_path, help="experiment TOML file, e.g. configs/experiments/paper.toml")
+    experiment.add_argument("--out", type=_path, required=True, help="output folder (tables, figures, schedules)")
     experiment.add_argument("--quick", action="store_true", help="apply the config's [quick] overrides (a short run)")
     experiment.add_argument("--resume", action="store_true",
                             help="continue an interrupted run: keep the cells OUT/cells.csv already holds")
@@ -144,11 +165,11 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
 
     report = sub.add_parser("report", help="mean value and seconds of solve output folders (summary.csv)")
-    report.add_argument("folders", nargs="+", type=Path)
+    report.add_argument("folders", nargs="+", type=_path)
 
     imp = sub.add_parser("import-eosp", help="ONERA benchmark file (.pb) -> jaxsat.instance.v1 (one-shot requests)")
-    imp.add_argument("file", type=Path, help="an EOSP .pb file (format: docs/onera.md)")
-    imp.add_argument("--out", type=Path, required=True, help="the instance file to write")
+    imp.add_argument("file", type=_path, help="an EOSP .pb file (format: docs/onera.md)")
+    imp.add_argument("--out", type=_path, required=True, help="the instance file to write")
     imp.add_argument("--name", help="instance name (default: the file name without .pb)")
     imp.add_argument("--profit", default="1", help="every task's profit: a number > 0 (default 1), or 'duration' (seconds)")
     imp.add_argument("--period", type=float, metavar="SECONDS", help="orbital period (default: estimated from the passes)")
@@ -164,26 +185,26 @@ def build_parser() -> argparse.ArgumentParser:
                      help="keep windows whose SCORE is 0 (they cannot add expected profit)")
 
     sim = sub.add_parser("simulate", help="Monte Carlo cloud realisations of a schedule: spread of the realised profit")
-    sim.add_argument("schedule", type=Path)
-    sim.add_argument("--instance", type=Path, required=True)
+    sim.add_argument("schedule", type=_path)
+    sim.add_argument("--instance", type=_path, required=True)
     sim.add_argument("--draws", type=_positive_int, default=10000)
     sim.add_argument("--seed", type=int, default=0)
-    sim.add_argument("--plot", type=Path, metavar="PNG", help="also write the histogram of realised profit")
-    sim.add_argument("--out", type=Path, metavar="JSON", help="also write every number (per task too) as JSON")
+    sim.add_argument("--plot", type=_path, metavar="PNG", help="also write the histogram of realised profit")
+    sim.add_argument("--out", type=_path, metavar="JSON", help="also write every number (per task too) as JSON")
     sim.add_argument("--tasks", type=int, default=20, metavar="N",
                      help="print the N tasks least likely to be seen among those observed (default 20; -1: all)")
 
     plot = sub.add_parser("plot", help="Gantt chart of a schedule (needs matplotlib)")
-    plot.add_argument("schedule", type=Path)
-    plot.add_argument("--instance", type=Path, required=True)
-    plot.add_argument("--out", type=Path, required=True, metavar="PNG")
+    plot.add_argument("schedule", type=_path)
+    plot.add_argument("--instance", type=_path, required=True)
+    plot.add_argument("--out", type=_path, required=True, metavar="PNG")
     plot.add_argument("--orbits", metavar="A:B", help="only orbits A..B-1 (Python slice, e.g. 0:16)")
 
     gen = sub.add_parser("generate", help="generate benchmark sets shaped like the paper's")
     gen.add_argument("--set", required=True, dest="set_name", help="orbits-tasks, e.g. 9-10 (see docs/instances.md)")
     gen.add_argument("--count", type=_positive_int, default=10)
     gen.add_argument("--seed", type=int, default=0)
-    gen.add_argument("--out", type=Path, required=True)
+    gen.add_argument("--out", type=_path, required=True)
     return parser
 
 
@@ -196,7 +217,7 @@ OUTPUTS: dict[str, tuple[tuple[str, str, str], ...]] = {
     "simulate": (("out", "--out", "file"), ("plot", "--plot", "figure")), "plot": (("out", "--out", "figure"),),
 }
 INPUTS = {"solve": ("files", "config"), "greedy": ("files",), "experiment": ("config",), "exact": ("instance", "hint"),
-          "import-eosp": ("file",), "simulate": ("schedule", "instance"), "plot": ("schedule", "instance")}
+          "import-eosp": ("file",), "simulate": ("schedule", "instance"), "plot": ("schedule", "instance"), "generate": ()}
 
 
 def check_outputs(args: argparse.Namespace) -> None:
@@ -254,24 +275,31 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # a full disk or a closed pipe is found here, not in the interpreter's exit
         return code
     except InputError as e:
-        print(f"jaxsat: error: {e}", file=sys.stderr)
+        error_line(str(e))
         return EXIT_BAD_INPUT
     except Refused:
         return EXIT_REFUSED
     except PeerLost as e:
-        print(f"jaxsat: error: {e}", file=sys.stderr)
+        error_line(str(e))
         return EXIT_PEER_LOST
     except KeyboardInterrupt:
         print(f"\njaxsat: interrupted; {status.note}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # `jaxsat ... | head`: what was written stays written
         _drop_stdout()
-        print(f"jaxsat: error: stdout: the reader closed the pipe; {status.note}", file=sys.stderr)
+        error_line(f"stdout: the reader closed the pipe; {status.note}")
         return EXIT_BAD_INPUT
     except OSError as e:  # printing to a full disk; file writes are OutputErrors already
         _drop_stdout()
-        print(f"jaxsat: error: {e.filename or 'stdout'}: {e.strerror or e}; {status.note}", file=sys.stderr)
+        error_line(f"{e.filename or 'stdout'}: {e.strerror or e}; {status.note}")
         return EXIT_BAD_INPUT
+
+
+def error_line(message: str) -> None:
+    """`jaxsat: error: MESSAGE` on stderr as one line: control characters and lone surrogates in
+    the message (a file name, a flag's value) are written as escapes."""
+    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in message)
+    print(f"jaxsat: error: {text}", file=sys.stderr)
 
 
 def _drop_stdout() -> None:

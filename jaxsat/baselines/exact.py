@@ -260,7 +260,7 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ma
             for picks, seq in zip(picks_of, hint):
                 _hint_sets(model, picks, seq)
 
-    invalid = model.Validate()
+    invalid = model.validate()
     if invalid:
         raise ExactModelError(inst.source, f"{used_model} model", f"CP-SAT rejects the model (MODEL_INVALID): {invalid}")
     solver = cp_model.CpSolver()

@@ -108,12 +108,12 @@ def check_output_file(path: Path, option: str, inputs: Sequence[Path] = (), suff
     (with `suffixes`) a name not ending in one of them."""
     path = Path(path)
     shown = str(path)
+    if len(os.fsencode(path.name)) > NAME_MAX:  # first: every other question about it would fail
+        raise OutputError(shown, option, f"the file name is {len(os.fsencode(path.name))} bytes; at most {NAME_MAX}")
     if path.is_symlink() and not path.exists():
         raise OutputError(shown, option, f"is a symlink to {os.readlink(path)}, which does not exist")
     if path.is_dir():
         raise OutputError(shown, option, "is a folder; give the file to write")
-    if len(os.fsencode(path.name)) > NAME_MAX:
-        raise OutputError(shown, option, f"the file name is {len(os.fsencode(path.name))} bytes; at most {NAME_MAX}")
     if suffixes and path.suffix.lower() not in suffixes:
         raise OutputError(shown, option, f"must end in {' or '.join(suffixes)} (the format is taken from it)")
     _writable_place(path, shown, option)

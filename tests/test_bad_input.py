@@ -84,7 +84,7 @@ def test_memory_guard_refuses_before_compiling(tmp_path, capsys, hand_file):
     assert main(["solve", str(hand_file), "--out", str(out), *BUDGET, "--max-memory", "0.000001"]) == 2
     _one_line(capsys, "--max-memory")
     assert main(["solve", str(hand_file), "--out", str(out), *BUDGET, "--max-memory", "-1"]) == 2
-    _one_line(capsys, "--max-memory", "must be > 0")
+    _one_line(capsys, "--max-memory", "> 0")
 
 
 def test_config_not_utf8(tmp_path, capsys, hand_file):

@@ -305,3 +305,33 @@ def test_listener_that_is_not_a_jaxsat_process_0_is_one_line(tmp_path):
     lines = _error_lines(p.stderr)
     assert len(lines) == 1 and "not a jaxsat process 0" in lines[0] and "HTTP/1.0 400" in lines[0], p.stderr[-2000:]
     assert not (tmp_path / "o").exists()
+
+
+def test_peer_whose_process_0_is_lost_keeps_its_share(tmp_path):
+    """Process 0 (played by the test) accepts peer 1 and disappears: the peer solves and writes its
+    share, then says in one line that process 0 was lost, exit 3."""
+    import threading
+
+    from jaxsat.parallel.processes import PROTOCOL
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    port = server.getsockname()[1]
+
+    def host():
+        conn, _ = server.accept()
+        conn.recv(1000)
+        conn.sendall(f"{PROTOCOL} ok\n".encode())
+        conn.close()  # lost right after the join
+
+    threading.Thread(target=host, daemon=True).start()
+    files = SET_9_10[:2]
+    p = subprocess.run(_solve_cmd(files, tmp_path, "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
+                                  "--process-id", "1", "--join-timeout", "20"),
+                       capture_output=True, text=True, env=ENV, timeout=300)
+    server.close()
+    assert p.returncode == 3, p.stderr[-2000:]
+    lines = _error_lines(p.stderr)
+    assert len(lines) == 1 and "process 0" in lines[0] and "was lost" in lines[0], p.stderr[-2000:]
+    assert sorted(q.name for q in tmp_path.glob("*.schedule.json")) == [f"{files[1].stem}.schedule.json"]

@@ -72,6 +72,7 @@ import math
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -101,12 +102,17 @@ def _down(x: float, scale: float, snap: float = _SNAP) -> int:
     return int(r) if abs(v - r) <= snap else math.floor(v)
 
 
-def _time_snap(o, scale: float) -> float:
-    """Snap width for orbit-local times of `o`: its times' float64 noise, scaled (at least _SNAP)."""
+def _snap_width(noise: float, scale: float) -> float:
+    """The snap width at `scale` of quantities carrying `noise` (in their own units)."""
+    return max(_SNAP, noise * scale)
+
+
+def _time_noise(o) -> float:
+    """The float64 noise of `o`'s orbit-local times and durations, in seconds: t - origin and
+    end - start carry the spacing of the absolute times (epoch seconds: 2.4e-7 s)."""
     if not o.num_windows:
-        return _SNAP
-    magnitude = float(max(np.abs(o.start).max(), np.abs(o.end).max()))
-    return max(_SNAP, 4.0 * float(np.spacing(magnitude)) * scale)
+        return 0.0
+    return 4.0 * float(np.spacing(max(np.abs(o.start).max(), np.abs(o.end).max())))
 
 
 @dataclass
@@ -660,12 +666,17 @@ def _orbit_circuit(model, o, k: int, chosen: dict) -> tuple[dict, dict]:
     horizon = float(latest.max() - start.min()) + float(o.duration.max())
     # Setups or slews that no pair can afford never enter the model, so they do not decide the scale.
     setups = o.setup_time[~np.eye(w, dtype=bool) & (o.setup_time <= horizon)]
-    time_scale, time_exact = _exact_scale(np.concatenate([start, latest, o.duration, setups]),
-                                          lambda s: _time_snap(o, s))
-    snap = _time_snap(o, time_scale)  # orbit-local times (numerics.py)
+    # Snap widths (scaled units): the times' float64 noise, and the budgets' share of it (a need is
+    # rate x duration), at least _SNAP. The exactness test and the rounding use the same widths.
+    noise = _time_noise(o)
+    time_snap = partial(_snap_width, noise)
+    memory_snap = partial(_snap_width, noise * o.memory_rate)
+    energy_snap = partial(_snap_width, noise * o.energy_rate)
+    time_scale, time_exact = _exact_scale(np.concatenate([start, latest, o.duration, setups]), time_snap)
+    snap = time_snap(time_scale)
     lo = [_up(start[j], time_scale, snap) for j in range(w)]
     hi = [_down(latest[j], time_scale, snap) for j in range(w)]
-    dur = [_up(o.duration[j], time_scale) for j in range(w)]
+    dur = [_up(o.duration[j], time_scale, snap) for j in range(w)]
     starts = [model.NewIntVar(lo[j], max(lo[j], hi[j]), f"s_{k}_{j}") for j in range(w)]
     arcs = {(0, 0): model.NewBoolVar(f"empty_{k}")}
     for j in range(w):
@@ -682,29 +693,31 @@ def _orbit_circuit(model, o, k: int, chosen: dict) -> tuple[dict, dict]:
     for a in range(w):
         for b in range(w):
             if a != b and o.setup_time[a, b] <= horizon and o.slew_energy[a, b] <= o.energy_capacity + budget_tolerance(o.energy_capacity):
-                gap = dur[a] + _up(o.setup_time[a, b], time_scale)
+                gap = dur[a] + _up(o.setup_time[a, b], time_scale, snap)
                 if lo[a] + gap <= hi[b]:  # else b can never follow a
                     pairs.append((a, b, gap))
     slews = np.array([o.slew_energy[a, b] for a, b, _ in pairs])
     # A budget binds only if the orbit's windows (and its costliest slews) can exceed it.
     memory_binds = float(memory.sum()) > o.memory_capacity
     energy_binds = float(energy.sum()) + float(np.sort(slews)[::-1][:w].sum()) > o.energy_capacity
-    memory_scale, memory_exact = _exact_scale(np.append(memory, o.memory_capacity), lambda s: _SNAP) if memory_binds else (1.0, True)
-    energy_scale, energy_exact = _exact_scale(np.concatenate([energy, slews, [o.energy_capacity]]), lambda s: _SNAP) \
+    memory_scale, memory_exact = _exact_scale(np.append(memory, o.memory_capacity), memory_snap) if memory_binds else (1.0, True)
+    energy_scale, energy_exact = _exact_scale(np.concatenate([energy, slews, [o.energy_capacity]]), energy_snap) \
         if energy_binds else (1.0, True)
+    msnap, esnap = memory_snap(memory_scale), energy_snap(energy_scale)
     energy_terms = []
     for a, b, gap in pairs:
         x = model.NewBoolVar(f"x_{k}_{a}_{b}")
         arcs[(a + 1, b + 1)] = x
         model.Add(starts[b] >= starts[a] + gap).OnlyEnforceIf(x)
         if energy_binds:
-            energy_terms.append(_up(o.slew_energy[a, b], energy_scale) * x)
+            energy_terms.append(_up(o.slew_energy[a, b], energy_scale, esnap) * x)
     model.AddCircuit([(a, b, lit) for (a, b), lit in arcs.items()])
     if memory_binds:
-        model.Add(sum(_up(memory[j], memory_scale) * chosen[(k, j)] for j in range(w)) <= _down(o.memory_capacity, memory_scale))
+        model.Add(sum(_up(memory[j], memory_scale, msnap) * chosen[(k, j)] for j in range(w))
+                  <= _down(o.memory_capacity, memory_scale, msnap))
     if energy_binds:
-        model.Add(sum(_up(energy[j], energy_scale) * chosen[(k, j)] for j in range(w)) + sum(energy_terms)
-                  <= _down(o.energy_capacity, energy_scale))
+        model.Add(sum(_up(energy[j], energy_scale, esnap) * chosen[(k, j)] for j in range(w)) + sum(energy_terms)
+                  <= _down(o.energy_capacity, energy_scale, esnap))
     return arcs, {"time": time_scale, "memory": memory_scale, "energy": energy_scale,
                   "exact": time_exact and memory_exact and energy_exact}
 

@@ -282,21 +282,27 @@ def test_lost_peer_keeps_what_was_finished_with_its_summary(tmp_path):
     assert len((tmp_path / "summary.csv").read_text().splitlines()) == 1 + len(written)
 
 
-def test_listener_that_is_not_a_jaxsat_process_0_is_one_line(tmp_path):
+def _answer_once(reply: bytes) -> tuple[socket.socket, int]:
+    """A listener on a free port that reads one message, sends `reply` and closes (a stranger, or
+    a process 0 that is lost right after the join): (its socket, to close; its port)."""
     import threading
 
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
     server.listen(1)
-    port = server.getsockname()[1]
 
     def answer():
         conn, _ = server.accept()
         conn.recv(1000)
-        conn.sendall(b"HTTP/1.0 400 Bad Request\r\n\r\n")
+        conn.sendall(reply)
         conn.close()
 
     threading.Thread(target=answer, daemon=True).start()
+    return server, server.getsockname()[1]
+
+
+def test_listener_that_is_not_a_jaxsat_process_0_is_one_line(tmp_path):
+    server, port = _answer_once(b"HTTP/1.0 400 Bad Request\r\n\r\n")
     p = subprocess.run(_solve_cmd(SET_9_10[:2], tmp_path / "o", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
                                   "--process-id", "1", "--join-timeout", "20"),
                        capture_output=True, text=True, env=ENV, timeout=120)
@@ -310,22 +316,9 @@ def test_listener_that_is_not_a_jaxsat_process_0_is_one_line(tmp_path):
 def test_peer_whose_process_0_is_lost_keeps_its_share(tmp_path):
     """Process 0 (played by the test) accepts peer 1 and disappears: the peer solves and writes its
     share, then says in one line that process 0 was lost, exit 3."""
-    import threading
-
     from jaxsat.parallel.processes import PROTOCOL
 
-    server = socket.socket()
-    server.bind(("127.0.0.1", 0))
-    server.listen(1)
-    port = server.getsockname()[1]
-
-    def host():
-        conn, _ = server.accept()
-        conn.recv(1000)
-        conn.sendall(f"{PROTOCOL} ok\n".encode())
-        conn.close()  # lost right after the join
-
-    threading.Thread(target=host, daemon=True).start()
+    server, port = _answer_once(f"{PROTOCOL} ok\n".encode())
     files = SET_9_10[:2]
     p = subprocess.run(_solve_cmd(files, tmp_path, "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
                                   "--process-id", "1", "--join-timeout", "20"),

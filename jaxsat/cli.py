@@ -46,13 +46,6 @@ FLAG_RULES: dict[str, dict[str, Rule]] = {
 }
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
 def _path(text: str) -> Path:
     """A path argument: not empty, no NUL byte, and encodable for the file system."""
     if not text or "\0" in text:
@@ -115,13 +108,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="rollouts per second: kernel, full search, stock mctx")
     bench.add_argument("files", nargs="*", type=_path, help="instance files (or use --set)")
     bench.add_argument("--set", dest="set_name", help="generate the instances of this set in memory (e.g. 15-500)")
-    bench.add_argument("--instances", type=_positive_int, default=None, help="instances per batch (K; default: the files given, or 1 for --set)")
-    bench.add_argument("--batch-rollouts", type=_positive_int, dest="batch_rollouts", default=512)
-    bench.add_argument("--simulations", type=_positive_int, default=64)
+    bench.add_argument("--instances", type=int, default=None, help="instances per batch (K; default: the files given, or 1 for --set)")
+    bench.add_argument("--batch-rollouts", type=int, dest="batch_rollouts", default=512)
+    bench.add_argument("--simulations", type=int, default=64)
     bench.add_argument("--variant", choices=("avg", "max"), default="max")
     bench.add_argument("--c", type=float, default=10.0)
     bench.add_argument("--rollout-policy", dest="rollout_policy", choices=POLICIES, default="density")
-    bench.add_argument("--repeats", type=_positive_int, default=5)
+    bench.add_argument("--repeats", type=int, default=5)
     bench.add_argument("--devices", type=int, help=RULES["devices"].help)
     bench.add_argument("--no-mctx", action="store_true", help="skip the stock mctx comparison")
     bench.add_argument("--json", action="store_true", help="print one JSON object as the last line")
@@ -133,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     exact.add_argument("--deterministic", action="store_true",
                        help="count the limit in CP-SAT's deterministic time: reproducible even when stopped by it "
                             "(auto then never picks flow)")
-    exact.add_argument("--workers", type=_positive_int, default=1)
+    exact.add_argument("--workers", type=int, default=1)
     exact.add_argument("--model", choices=EXACT_MODELS, default="auto",
                        help="orbit model: enumerated window sets (CP-SAT; small orbits), a flow through the window "
                             "graph (SCIP; fixed windows) or a circuit (CP-SAT; any orbit); auto picks flow, else sets, else circuit")
@@ -187,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="Monte Carlo cloud realisations of a schedule: spread of the realised profit")
     sim.add_argument("schedule", type=_path)
     sim.add_argument("--instance", type=_path, required=True)
-    sim.add_argument("--draws", type=_positive_int, default=10000)
+    sim.add_argument("--draws", type=int, default=10000)
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--plot", type=_path, metavar="PNG", help="also write the histogram of realised profit")
     sim.add_argument("--out", type=_path, metavar="JSON", help="also write every number (per task too) as JSON")
@@ -202,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     gen = sub.add_parser("generate", help="generate benchmark sets shaped like the paper's")
     gen.add_argument("--set", required=True, dest="set_name", help="orbits-tasks, e.g. 9-10 (see docs/instances.md)")
-    gen.add_argument("--count", type=_positive_int, default=10)
+    gen.add_argument("--count", type=int, default=10)
     gen.add_argument("--seed", type=int, default=0)
     gen.add_argument("--out", type=_path, required=True)
     return parser
@@ -472,7 +465,6 @@ def cmd_plot(args, status: RunStatus) -> int:
     from .viz import plot_gantt
 
     inst, schedule, report = feasible(args.instance, args.schedule)
-
     plot_gantt(inst, schedule, report, args.out, orbit_range(args.orbits, inst.num_orbits))
     print(f"wrote {args.out}")
     return 0

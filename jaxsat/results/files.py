@@ -68,12 +68,17 @@ def remove_stale_temporaries(folder: Path) -> int:
     return count
 
 
+def _refuse_dangling(path: Path, shown: str, option: str, named: bool = False) -> None:
+    """A symlink whose target does not exist can neither be written through nor replaced safely."""
+    if path.is_symlink() and not path.exists():
+        raise OutputError(shown, option, f"{f'{path} ' if named else ''}is a symlink to {os.readlink(path)}, which does not exist")
+
+
 def _existing_ancestor(path: Path, shown: str, option: str) -> Path:
     """`path` itself, or its nearest ancestor that exists (where its folders would be made); a
     dangling symlink on the way is refused (nothing could be made through it)."""
     while not path.exists():
-        if path.is_symlink():
-            raise OutputError(shown, option, f"{path} is a symlink to {os.readlink(path)}, which does not exist")
+        _refuse_dangling(path, shown, option, named=True)
         if path == path.parent:
             break
         path = path.parent
@@ -110,8 +115,7 @@ def check_output_file(path: Path, option: str, inputs: Sequence[Path] = (), suff
     shown = str(path)
     if len(os.fsencode(path.name)) > NAME_MAX:  # first: every other question about it would fail
         raise OutputError(shown, option, f"the file name is {len(os.fsencode(path.name))} bytes; at most {NAME_MAX}")
-    if path.is_symlink() and not path.exists():
-        raise OutputError(shown, option, f"is a symlink to {os.readlink(path)}, which does not exist")
+    _refuse_dangling(path, shown, option)
     if path.is_dir():
         raise OutputError(shown, option, "is a folder; give the file to write")
     if suffixes and path.suffix.lower() not in suffixes:
@@ -126,8 +130,7 @@ def check_output_folder(out: Path, names: Sequence[str], inputs: Sequence[Path] 
     symlink, not writable, holding a folder where a file must go, or where a file would overwrite
     one of the command's `inputs`."""
     out = Path(out)
-    if out.is_symlink() and not out.exists():
-        raise OutputError(str(out), option, f"is a symlink to {os.readlink(out)}, which does not exist")
+    _refuse_dangling(out, str(out), option)
     if out.exists() and not out.is_dir():
         raise OutputError(str(out), option, "exists and is not a folder")
     _writable_place(out / "x", str(out), option)
@@ -135,6 +138,5 @@ def check_output_folder(out: Path, names: Sequence[str], inputs: Sequence[Path] 
         target = out / name
         if target.is_dir():
             raise OutputError(str(target), option, "is a folder; a result file must be written there")
-        if target.is_symlink() and not target.exists():
-            raise OutputError(str(target), option, f"is a symlink to {os.readlink(target)}, which does not exist")
+        _refuse_dangling(target, str(target), option)
         _not_an_input(target, inputs, str(target), option)

@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: solve test test-all lint bench-bound bench-exact bench-recreate bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
+.PHONY: solve test test-all lint bench-day bench-bound bench-exact bench-recreate bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -44,6 +44,10 @@ bench-time-limit: $(STAMP)
 	mkdir -p results && scripts/bench-time-limit.sh results/time-limit.jsonl | tee results/time-limit.md
 
 ## ONERA's one-shot files, every solver at 30 s (docs/RESULTS.md "ONERA"): about 30 min; needs ../shared/eosp.
+## The closed-loop day on 9-60, 21-120 and ONERA-500, 200 days each (docs/RESULTS.md "Re-planning"): about 30 min; needs ../shared/eosp.
+bench-day: $(STAMP)
+	mkdir -p results/day && $(BIN)/python scripts/bench_day.py --work results/day | tee results/day/tables.md
+
 bench-onera: $(STAMP)
 	mkdir -p results && $(BIN)/python scripts/bench_onera.py --eosp ../shared/eosp --work results/onera --out results/onera.jsonl | tee results/onera.md
 

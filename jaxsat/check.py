@@ -8,7 +8,6 @@ schedule carries (only `start` times are taken from the schedule, and they are c
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InstanceError
-from .instance import Instance, load_instance, short_repr
+from .instance import Instance, load_instance, read_strict_json, short_repr
 from .numerics import TIME_TOL, budget_tolerance
 
 SCHEDULE_FORMAT = "jaxsat.schedule.v1"
@@ -153,28 +152,7 @@ def load_schedule(path) -> dict:
     the right types. A bad file raises InstanceError naming the file and the JSON path (exit 2);
     whether the schedule is feasible is `check_schedule`'s question (exit 1)."""
     file = str(path)
-
-    def pairs(items):
-        out = {}
-        for key, value in items:
-            if key in out:
-                raise InstanceError(file, "$", f"duplicate key {key!r}")
-            out[key] = value
-        return out
-
-    def constant(name):
-        raise InstanceError(file, "$", f"non-finite literal {name} is not allowed")
-
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"), object_pairs_hook=pairs, parse_constant=constant)
-    except OSError as e:
-        raise InstanceError(file, "$", f"cannot read: {e.strerror or e}") from None
-    except UnicodeDecodeError:
-        raise InstanceError(file, "$", "not UTF-8 text") from None
-    except RecursionError:
-        raise InstanceError(file, "$", "nested too deeply to be a schedule") from None
-    except ValueError as e:
-        raise InstanceError(file, "$", f"not valid JSON: {e}") from None
+    data = read_strict_json(path, "a schedule")
 
     def number(value, where) -> None:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or abs(value) > 1e300 or not math.isfinite(value):

@@ -1,4 +1,4 @@
-"""The `jaxsat` command: solve, check, bound, simulate, plot, generate, import-eosp, bench, exact, greedy, experiment, report.
+"""The `jaxsat` command: solve, replan, day, check, bound, simulate, plot, generate, import-eosp, bench, exact, greedy, experiment, report.
 
 Parsing, then one short function per command that calls the library. Exit codes: 0 success; 1 a
 schedule failed `check` (or was refused as infeasible), or an experiment cell failed; 2 bad input
@@ -37,6 +37,12 @@ FLAG_RULES: dict[str, dict[str, Rule]] = {
     "generate": {"seed": SEED, "count": Rule(int, minimum=1, maximum=100_000)},
     "bench": {"c": RULES["c"], **{k: Rule(int, minimum=1, nullable=True) for k in ("instances", "batch_rollouts", "simulations", "repeats")}},
     "bound": {"iterations": Rule(int, minimum=1)},
+    "replan": {"now": Rule(float), "orbit_period": Rule(float, positive=True, maximum=1e7, nullable=True)},
+    # a day holds [days, forecast times, windows] float64 forecasts: 1e5 days of a small file fit
+    "day": {"days": Rule(int, minimum=2, maximum=100_000), "lead_scale": Rule(float, minimum=1e-3, maximum=1e4),
+            "every": Rule(float, minimum=1e-3, maximum=1e4),
+            "error_floor": Rule(float, minimum=0, maximum=1e4),
+            "orbit_period": Rule(float, positive=True, maximum=1e7, nullable=True)},
     # physical ranges, wide, but such that every number the importer derives stays finite
     "import-eosp": {"period": Rule(float, minimum=60, maximum=1e7, nullable=True),
                     "altitude": Rule(float, minimum=1, maximum=1e6, nullable=True),
@@ -66,6 +72,18 @@ def _add_settings(parser: argparse.ArgumentParser) -> None:
         else:
             parser.add_argument(flag_name(key), dest=key, type=types[rule.kind], choices=rule.choices or None,
                                 metavar="SECONDS" if key == "time_limit" else None, help=rule.help or None)
+
+
+def _add_clock(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--orbit-period", type=float, dest="orbit_period", metavar="SECONDS",
+                        help="orbit k's times count from k * SECONDS on the day's clock (files whose orbits each start "
+                             "their own clock, like every generated set); default: every orbit's times are on one clock")
+
+
+def _add_repair(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--repair", action="store_true",
+                        help="start the re-solve from the previous plan's remainder too (default: from greedy and the "
+                             "tree only; the previous plan is kept wherever the re-solve does not beat it)")
 
 
 class Parser(argparse.ArgumentParser):
@@ -100,6 +118,40 @@ def build_parser() -> argparse.ArgumentParser:
                        help="how long process 0 waits for every peer to join, and a peer for process 0, before giving up (default 60)")
     solve.add_argument("--out", type=_path, default=Path("results"), help="output folder (default: results)")
     solve.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
+
+    replan = sub.add_parser("replan", help="fix what was executed by T, fold in outcomes and forecasts, re-solve the rest of the day")
+    replan.add_argument("instance", type=_path, help="the day's jaxsat.instance.v1 file")
+    replan.add_argument("schedule", type=_path, help="the plan being executed (a schedule of that instance)")
+    replan.add_argument("--now", type=float, required=True, metavar="T",
+                        help="the time of the re-plan, on the day's clock (see --orbit-period)")
+    replan.add_argument("--outcomes", type=_path, metavar="JSON", help="clear / clouded per executed observation (docs/replan.md)")
+    replan.add_argument("--forecast", type=_path, metavar="JSON", help="new p for windows still ahead (docs/replan.md)")
+    _add_clock(replan)
+    _add_repair(replan)
+    replan.add_argument("--config", type=_path, help="TOML file with a [solve] table: how the rest is re-solved")
+    _add_settings(replan)
+    replan.add_argument("--out", type=_path, required=True, metavar="DIR",
+                        help="writes DIR/NAME.schedule.json (the whole day) and DIR/NAME.known.json (the day as known at T)")
+    replan.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
+
+    day = sub.add_parser("day", help="closed loop: simulated days with re-planning every H hours vs a static plan and a clairvoyant one")
+    day.add_argument("instance", type=_path, help="a jaxsat.instance.v1 file")
+    day.add_argument("--days", type=int, default=200, help="simulated days (default 200)")
+    day.add_argument("--plan", type=_path, metavar="SCHEDULE",
+                     help="the static plan, e.g. solve's schedule at a day-ahead budget (default: solved with the settings)")
+    day.add_argument("--every", type=float, nargs="+", default=[3.0, 6.0], metavar="HOURS",
+                     help="re-plan every H hours, one policy per value (default: 3 6)")
+    day.add_argument("--lead-scale", type=float, dest="lead_scale", default=6.0, metavar="HOURS",
+                     help="the forecast error's variance grows by 1 per this many hours of lead time (docs/replan.md; default 6)")
+    day.add_argument("--error-floor", type=float, dest="error_floor", default=0.5, metavar="VARIANCE",
+                     help="the forecast error's variance at lead 0, which no forecast resolves (default 0.5)")
+    _add_clock(day)
+    _add_repair(day)
+    day.add_argument("--config", type=_path, help="TOML file with a [solve] table: how every plan and re-plan is solved")
+    _add_settings(day)
+    day.add_argument("--out", type=_path, metavar="JSON", help="also write every number (per day too) as JSON")
+    day.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    day.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
 
     check = sub.add_parser("check", help="check a schedule against its instance (NumPy, float64)")
     check.add_argument("instance", type=_path)
@@ -208,9 +260,11 @@ OUTPUTS: dict[str, tuple[tuple[str, str, str], ...]] = {
     "experiment": (("out", "--out", "folder"),), "generate": (("out", "--out", "folder"),),
     "exact": (("out", "--out", "file"),), "import-eosp": (("out", "--out", "file"),),
     "simulate": (("out", "--out", "file"), ("plot", "--plot", "figure")), "plot": (("out", "--out", "figure"),),
+    "replan": (("out", "--out", "folder"),), "day": (("out", "--out", "file"),),
 }
 INPUTS = {"solve": ("files", "config"), "greedy": ("files",), "experiment": ("config",), "exact": ("instance", "hint"),
-          "import-eosp": ("file",), "simulate": ("schedule", "instance"), "plot": ("schedule", "instance"), "generate": ()}
+          "import-eosp": ("file",), "simulate": ("schedule", "instance"), "plot": ("schedule", "instance"), "generate": (),
+          "replan": ("instance", "schedule", "outcomes", "forecast", "config"), "day": ("instance", "plan", "config")}
 
 
 def check_outputs(args: argparse.Namespace) -> None:
@@ -248,8 +302,9 @@ def _generated_names(args: argparse.Namespace) -> list[str]:
 def check_flags(args: argparse.Namespace) -> None:
     """The non-solve commands' numeric flags, by FLAG_RULES (solve's are checked by Settings)."""
     for key, rule in FLAG_RULES.get(args.command, {}).items():
+        value = getattr(args, key)
         try:
-            setattr(args, key, rule.check(getattr(args, key)))
+            setattr(args, key, [rule.check(v) for v in value] if isinstance(value, list) else rule.check(value))
         except ValueError as e:
             raise FlagError(f"jaxsat {args.command}", flag_name(key), str(e)) from None
 
@@ -257,7 +312,7 @@ def check_flags(args: argparse.Namespace) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     status = RunStatus()
-    if args.command in ("solve", "bench", "experiment") and not args.no_cache:
+    if args.command in ("solve", "replan", "day", "bench", "experiment") and not args.no_cache:
         from .compile_cache import enable_compilation_cache
 
         enable_compilation_cache()
@@ -320,11 +375,14 @@ class Refused(Exception):
     """A schedule given as input that the checker rejects: its violations were printed; exit 1."""
 
 
-def feasible(instance_path: Path, schedule_path: Path) -> tuple[Any, dict, Any]:
-    """(instance, schedule, report) of a schedule the checker accepts; Refused after printing why not."""
-    from .check import load_checked
+def feasible(instance_path: Path, schedule_path: Path, value: bool = True) -> tuple[Any, dict, Any]:
+    """(instance, schedule, report) of a schedule the checker accepts; Refused after printing why not.
+    With `value=False` its expected value is not compared (a re-plan's is given outcomes, not p)."""
+    from .check import check_schedule, load_schedule
+    from .instance import load_instance
 
-    inst, schedule, report = load_checked(instance_path, schedule_path)
+    inst, schedule = load_instance(instance_path), load_schedule(schedule_path)
+    report = check_schedule(inst, schedule if value else {k: v for k, v in schedule.items() if k != "expected_value"})
     if report.feasible:
         return inst, schedule, report
     for line in report.violations:
@@ -355,6 +413,46 @@ def cmd_check(args, status: RunStatus) -> int:
     verdict = "feasible" if report.feasible else f"INFEASIBLE ({len(report.violations)} violations)"
     print(f"{args.schedule}: {verdict}; {report.observations} observations; expected value {report.value:.6f}")
     return 0 if report.feasible else 1
+
+
+def cmd_replan(args, status: RunStatus) -> int:
+    from .replan import ReplanRequest, replan_file
+    from .solve import start_devices
+
+    inst, schedule, _ = feasible(args.instance, args.schedule, value=False)
+    settings = Settings.resolve(args.config, vars(args), "replan")
+    settings = settings.replace(devices=start_devices("replan", settings.devices))
+    print("\n".join(replan_file(ReplanRequest(inst, schedule, args.now, args.out, settings, args.outcomes, args.forecast,
+                                               args.orbit_period, args.repair))))
+    return 0
+
+
+def cmd_day(args, status: RunStatus) -> int:
+    from .replan.day import DayConfig, closed_loop, day_document, summary_lines
+    from .results.files import write_json
+    from .solve import start_devices
+
+    inst, plan = _day_inputs(args)
+    settings = Settings.resolve(args.config, vars(args), "day")
+    settings = settings.replace(devices=start_devices("day", settings.devices))
+    config = DayConfig(args.days, tuple(args.every), args.lead_scale, args.error_floor, args.orbit_period, args.repair, settings.seed)
+    note = None if args.quiet else (lambda line: print(f"jaxsat day: {line}", file=sys.stderr, flush=True))
+    r = closed_loop(inst, settings, config, plan, note)
+    print("\n".join(summary_lines(inst, r, args.days)))
+    if args.out is not None:
+        write_json(args.out, day_document(inst, r, settings, config, None if args.plan is None else str(args.plan)))
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _day_inputs(args) -> tuple[Any, list | None]:
+    """`jaxsat day`'s instance, and the static plan's windows where --plan gives one (checked)."""
+    from .instance import load_instance
+
+    if args.plan is None:
+        return load_instance(args.instance), None
+    inst, schedule, _ = feasible(args.instance, args.plan, value=False)
+    return inst, [[o["window"] for o in seq] for seq in schedule["orbits"]]
 
 
 def cmd_bench(args, status: RunStatus) -> int:
@@ -519,7 +617,7 @@ def cmd_generate(args, status: RunStatus) -> int:
 
 COMMANDS = {"solve": cmd_solve, "check": cmd_check, "generate": cmd_generate, "bench": cmd_bench, "report": cmd_report,
             "exact": cmd_exact, "bound": cmd_bound, "greedy": cmd_greedy, "experiment": cmd_experiment, "import-eosp": cmd_import_eosp,
-            "simulate": cmd_simulate, "plot": cmd_plot}
+            "simulate": cmd_simulate, "plot": cmd_plot, "replan": cmd_replan, "day": cmd_day}
 
 __all__ = ["COMMANDS", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "build_parser", "main"]
 

@@ -332,6 +332,31 @@ def read_text(path: str | Path) -> str:
     return decode_text(path, read_bytes(path))
 
 
+def read_strict_json(path: str | Path, what: str) -> Any:
+    """A JSON file read strictly: UTF-8, no NaN / Infinity literals, no duplicate keys; anything
+    else is an InstanceError naming the file (`what`: "a schedule", for the messages)."""
+    file = str(path)
+
+    def pairs(items):
+        out = {}
+        for key, value in items:
+            if key in out:
+                raise InstanceError(file, "$", f"duplicate key {key!r}")
+            out[key] = value
+        return out
+
+    def constant(name):
+        raise InstanceError(file, "$", f"non-finite literal {name} is not allowed")
+
+    text = read_text(path)
+    try:
+        return json.loads(text, object_pairs_hook=pairs, parse_constant=constant)
+    except RecursionError:
+        raise InstanceError(file, "$", f"nested too deeply to be {what}") from None
+    except ValueError as e:
+        raise InstanceError(file, "$", f"not valid JSON: {e}") from None
+
+
 def load_instance(path: str | Path) -> Instance:
     """Read and validate one instance file; raises `InstanceError` naming the file and field."""
     file = str(path)

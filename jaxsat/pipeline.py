@@ -30,7 +30,7 @@ from .engine import Solver, SolveResult
 from .improve import orbit_ascent, recreate_pass
 from .instance import Instance
 from .parallel.devices import resolve as resolve_devices
-from .schedule import checked_document, realize
+from .schedule import checked_document, plan_value, realize
 from .settings import Settings
 
 # The greedy warm start may use at most this share of a time limit; where it needs more (15-300,
@@ -42,7 +42,8 @@ BOUND_SHARE = 0.1
 WINNER = {"recreate": "recreate", "orbits": "ascent"}
 
 
-def solve_instances(instances: Sequence[Instance], settings: Settings, progress=None) -> list[SolveResult]:
+def solve_instances(instances: Sequence[Instance], settings: Settings, progress=None,
+                    shape: tuple[int, int, int] | None = None, hints: Sequence[list | None] | None = None) -> list[SolveResult]:
     """Checked results in input order, each with its upper bound and gap (`bound_iterations` > 0;
     under a time limit the bound's share, BOUND_SHARE of it, comes out of the search's time).
 
@@ -55,12 +56,12 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     search_limit = None if limit is None else limit - (reserve or 0.0)
     warm = _warm_start(instances, settings, search_limit)
     if settings.gap_limit is None:
-        results = _search(instances, settings, search_limit, progress, warm)
+        results = _search(instances, settings, search_limit, progress, warm, shape=shape, hints=hints)
         return _with_bounds(results, settings, reserve) if settings.bound_iterations > 0 else results
     starts = warm.windows if settings.warm_start == "greedy" else [[[] for _ in inst.orbits] for inst in instances]
     early = _bounds(instances, starts, [expected_value(inst, w) for inst, w in zip(instances, starts)], settings, reserve)
     targets = [(1.0 - settings.gap_limit / 100.0) * b.bound for b in early]
-    return _attach_bounds(_search(instances, settings, search_limit, progress, warm, targets), early, settings)
+    return _attach_bounds(_search(instances, settings, search_limit, progress, warm, targets, shape, hints), early, settings)
 
 
 @dataclass
@@ -83,11 +84,12 @@ def _warm_start(instances: Sequence[Instance], settings: Settings, limit: float 
 
 
 def _search(instances: Sequence[Instance], settings: Settings, limit: float | None, progress, warm_start: WarmStart,
-            targets: Sequence[float] | None = None) -> list[SolveResult]:
+            targets: Sequence[float] | None = None, shape: tuple[int, int, int] | None = None,
+            hints: Sequence[list | None] | None = None) -> list[SolveResult]:
     """The stages of the module doc under `limit` seconds (the warm start's included); the
     improvement pass stops once every instance reaches its `targets` value."""
     devices = resolve_devices(settings.devices)
-    solver = Solver(settings.search_config(), seed=settings.seed, devices=devices)
+    solver = Solver(settings.search_config(), seed=settings.seed, devices=devices, shape=shape)
     warm = settings.warm_start == "greedy"
     improve = settings.improve != "none"
     if not warm and not improve:
@@ -110,12 +112,15 @@ def _search(instances: Sequence[Instance], settings: Settings, limit: float | No
         else:
             starts.append(tree_windows)
             origins.append(r.winner)
+        hint = hints[len(starts) - 1] if hints is not None else None
+        if hint is not None and improve and plan_value(inst, realize(inst, hint)) > max(r.report.value, g_value or -1.0):
+            starts[-1], origins[-1] = [list(seq) for seq in hint], "hint"
 
     improved = None
     if improve:
         spent = greedy_seconds + sum(r.seconds for r in searched)
         improved = _improve(instances, starts, settings, devices, None if limit is None else max(0.0, limit - spent), progress,
-                            targets)
+                            targets, shape)
 
     results = []
     for i, (inst, r) in enumerate(zip(instances, searched)):
@@ -146,7 +151,7 @@ def _search(instances: Sequence[Instance], settings: Settings, limit: float | No
     return results
 
 
-def _improve(instances, starts, settings: Settings, devices: int, time_limit: float | None, progress, targets=None):
+def _improve(instances, starts, settings: Settings, devices: int, time_limit: float | None, progress, targets=None, shape=None):
     """The improvement pass `settings.improve` from `starts`: per instance a result with windows,
     value, start_value, seconds, compile_seconds, rollouts and details()."""
     if settings.improve == "recreate":
@@ -154,7 +159,7 @@ def _improve(instances, starts, settings: Settings, devices: int, time_limit: fl
         return recreate_pass(instances, starts, settings.recreate_lanes, steps, settings.seed,
                              time_limit, devices, settings.recreate_completion, settings.recreate_tolerance,
                              settings.recreate_orbits, settings.recreate_chains, progress, targets,
-                             settings.recreate_every_orbit)
+                             settings.recreate_every_orbit, shape)
     return orbit_ascent(instances, starts, settings.improve_config(), seed=settings.seed, devices=devices,
                         max_sweeps=settings.improve_sweeps if time_limit is None else 1_000_000, time_limit=time_limit,
                         progress=progress, targets=targets)

@@ -104,8 +104,11 @@ def stack_problems(problems: Sequence[Problem]) -> Problem:
     return Problem(**{f: jnp.asarray(np.stack([np.asarray(pr[f]) for pr in problems])) for f in fields})
 
 
-def group_by_bucket(instances: Sequence[Instance]) -> dict[tuple[int, int, int], list[int]]:
-    """Indices of `instances` grouped by bucket shape, in first-seen order."""
+def group_by_bucket(instances: Sequence[Instance], shape: tuple[int, int, int] | None = None) -> dict[tuple[int, int, int], list[int]]:
+    """Indices of `instances` grouped by bucket shape, in first-seen order; with `shape`, all of
+    them in that one bucket (callers that solve changing sets of smaller instances compile once)."""
+    if shape is not None:
+        return {shape: list(range(len(instances)))}
     groups: dict[tuple[int, int, int], list[int]] = {}
     for i, inst in enumerate(instances):
         groups.setdefault(bucket_shape(inst), []).append(i)

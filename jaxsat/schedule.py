@@ -43,22 +43,29 @@ def decode_actions(inst: Instance, actions, end_action: int) -> list[list[int]]:
     return out
 
 
-def realize_orbit(orbit: Orbit, seq: list[int]) -> tuple[list[tuple[int, float]], int, float, float]:
+def realize_orbit(orbit: Orbit, seq: list[int], prefix: list[tuple[int, float]] = (),
+                  not_before: float = -np.inf) -> tuple[list[tuple[int, float]], int, float, float]:
     """Replay one orbit's window sequence at earliest starts in float64.
 
     Returns (kept (window, start) pairs, number dropped, memory used, energy used); an observation
     that does not fit (time window, repeat, memory, energy, with the checker's arithmetic) is
-    dropped and the replay goes on from the last kept one.
+    dropped and the replay goes on from the last kept one. With a `prefix` (observations already
+    fixed, as (window, start) pairs: a re-plan's executed part) the replay goes on after it, with its
+    usage counted, and no new observation starts before the absolute time `not_before`.
     """
-    kept: list[tuple[int, float]] = []
-    mem = energy = 0.0
+    kept: list[tuple[int, float]] = list(prefix)
     origin = orbit.origin  # times are compared orbit-local, with an absolute tolerance (numerics.py)
-    ready, last = -np.inf, None
+    fixed = [j for j, _ in prefix]
+    mem = orbit.memory_rate * float(sum(orbit.duration[j] for j in fixed))
+    energy = orbit.energy_rate * float(sum(orbit.duration[j] for j in fixed)) + float(
+        sum(orbit.slew_energy[a, b] for a, b in zip(fixed, fixed[1:])))
+    ready, last = (prefix[-1][1] - origin + orbit.duration[fixed[-1]], fixed[-1]) if prefix else (-np.inf, None)
+    floor = not_before - origin
     for j in seq:
         setup = orbit.setup_time[last, j] if last is not None else 0.0
         slew = orbit.slew_energy[last, j] if last is not None else 0.0
         latest = orbit.latest_start[j] - origin
-        earliest = max(orbit.start[j] - origin, ready + setup)
+        earliest = max(orbit.start[j] - origin, ready + setup, floor)
         d = orbit.duration[j]
         fits = (
             earliest <= latest + TIME_TOL
@@ -73,7 +80,7 @@ def realize_orbit(orbit: Orbit, seq: list[int]) -> tuple[list[tuple[int, float]]
         mem += orbit.memory_rate * d
         energy += orbit.energy_rate * d + slew
         ready, last = local + d, j
-    return kept, len(seq) - len(kept), mem, energy
+    return kept, len(seq) - (len(kept) - len(prefix)), mem, energy
 
 
 def realize(inst: Instance, windows: list[list[int]]) -> Plan:

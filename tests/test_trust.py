@@ -70,6 +70,9 @@ def _argv(command: str, inputs: Path, out: str | None = None, plot: str | None =
         "simulate": ["simulate", sched, "--instance", inst, "--draws", "100"],
         "plot": ["plot", sched, "--instance", inst], "generate": ["generate", "--set", "9-10", "--count", "1"],
         "experiment": ["experiment", str(inputs / "paper.toml"), "--quick"],
+        "replan": ["replan", inst, sched, "--now", "21", *BUDGET],
+        "day": ["day", inst, "--days", "4", "--every", "0.005", *BUDGET, "--recreate-steps", "20", "--bound-iterations", "0",
+                "--quiet"],
     }[command]
     if out is not None:
         argv += ["--out", out]
@@ -99,7 +102,7 @@ def test_every_bad_output_path_is_one_line_and_nothing_is_written(tmp_path, caps
         "folder_for_a_file": work / "afolder",
         "file_for_a_folder": work / "afile",
         "an_input": inputs / {"simulate": HAND_SCHEDULE.name, "plot": HAND_SCHEDULE.name, "import-eosp": EOSP.name,
-                               "experiment": "paper.toml"}.get(command, HAND.name),
+                               "experiment": "paper.toml", "replan": HAND_SCHEDULE.name}.get(command, HAND.name),
         "bad_suffix": work / "x.gif",
         "too_long": work / ("n" * 256 + suffix),
     }[bad]
@@ -415,7 +418,10 @@ NON_FINITE = BAD_TEXT[:7]  # nan, inf, -inf, 1e400, -1e400, 2^64, -2^64
 # Values the command would accept and then run for long (a time limit of 68 years): not bad input.
 SLOW_WHEN_VALID = {("solve", "--time-limit"), ("exact", "--time-limit"), ("solve", "--gap-limit"), ("bound", "--iterations"),
                    ("exact", "--bound-iterations"), ("solve", "--recreate-steps"), ("solve", "--bound-iterations"),
-                   ("solve", "--join-timeout"), ("solve", "--improve-sweeps"), ("bench", "--repeats")}
+                   ("solve", "--join-timeout"), ("solve", "--improve-sweeps"), ("bench", "--repeats"),
+                   *((c, f) for c in ("replan", "day") for f in ("--time-limit", "--gap-limit", "--recreate-steps",
+                                                                  "--bound-iterations", "--improve-sweeps")),
+}
 
 
 def _fuzz_targets() -> list[tuple[str, str]]:
@@ -457,6 +463,10 @@ def _fuzz_argv(command: str, flag: str, value: str, work: Path, inputs: Path) ->
         "bench": ["bench", "--set", "9-10", "--simulations", "2", "--batch-rollouts", "8", "--repeats", "1", "--no-mctx"],
         "experiment": ["experiment", str(ROOT / "configs" / "experiments" / "paper.toml"), "--quick", "--out", str(work / "x")],
         "report": ["report", str(work / "none")],
+        "replan": ["replan", str(inputs / HAND.name), str(inputs / HAND_SCHEDULE.name), "--now", "21", *BUDGET, "--time-limit", "2",
+                   "--out", str(work / "r")],
+        "day": ["day", str(inputs / HAND.name), "--days", "3", "--every", "0.005", *BUDGET, "--bound-iterations", "0",
+                "--recreate-steps", "20", "--quiet", "--out", str(work / "d.json")],
     }[command]
     argv = list(base)
     if flag in argv:  # replace the base's value

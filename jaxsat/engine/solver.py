@@ -72,7 +72,7 @@ class Solver:
     devices: int = 1
 
     def _groups(self, instances: Sequence[Instance]) -> dict:
-        return {self.shape: list(range(len(instances)))} if self.shape else group_by_bucket(instances)
+        return group_by_bucket(instances, self.shape)
 
     def solve(self, instances: Sequence[Instance]) -> list[SolveResult]:
         """Solve every instance with `config.simulations` simulations; results in input order."""

@@ -79,6 +79,7 @@ def recreate_pass(
     progress=None,
     targets: Sequence[float] | None = None,
     every_orbit: bool = False,
+    shape: tuple[int, int, int] | None = None,
 ) -> list[RecreateResult]:
     """Improve each `starts[i]` (window sequences per orbit). Without `time_limit`: `steps` steps
     per instance; with it: until the seconds are spent (each bucket its share by instance count),
@@ -88,9 +89,9 @@ def recreate_pass(
     `every_orbit`: a step may apply the best move of every orbit at once (core.recreate.improve_step).
     `targets`: a bucket stops once each of its instances' best value reaches its target (read
     between chunks; without a time limit the chunks are TARGET_CHUNK steps, so the steps run are
-    a multiple of it and the same for the same seed)."""
+    a multiple of it and the same for the same seed). `shape`: every instance in that one bucket."""
     results: list = [None] * len(instances)
-    groups = group_by_bucket(instances)
+    groups = group_by_bucket(instances, shape)
     spent, left = 0.0, len(instances)
     for bucket, members in groups.items():
         # Row r holds chain r % chains of member r // chains (rows past that are layout padding).

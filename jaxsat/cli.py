@@ -146,8 +146,11 @@ def build_parser() -> argparse.ArgumentParser:
     day.add_argument("--error-floor", type=float, dest="error_floor", default=0.5, metavar="VARIANCE",
                      help="the forecast error's variance at lead 0, which no forecast resolves (default 0.5)")
     _add_clock(day)
-    _add_repair(day)
-    day.add_argument("--config", type=_path, help="TOML file with a [solve] table: how every plan and re-plan is solved")
+    day.add_argument("--fresh", action="store_true",
+                     help="re-solves start from greedy and the tree only, not from the plan they replace (pair with "
+                          "--warm-start greedy; the replaced plan is still kept where the re-solve does not beat it)")
+    day.add_argument("--config", type=_path, help="TOML file with a [solve] table: how every plan and re-plan is solved "
+                                                  "(default: configs/replan.toml's values)")
     _add_settings(day)
     day.add_argument("--out", type=_path, metavar="JSON", help="also write every number (per day too) as JSON")
     day.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -422,20 +425,21 @@ def cmd_replan(args, status: RunStatus) -> int:
     inst, schedule, _ = feasible(args.instance, args.schedule, value=False)
     settings = Settings.resolve(args.config, vars(args), "replan")
     settings = settings.replace(devices=start_devices("replan", settings.devices))
+    inputs = tuple(p for p in (args.instance, args.schedule, args.config) if p is not None)
     print("\n".join(replan_file(ReplanRequest(inst, schedule, args.now, args.out, settings, args.outcomes, args.forecast,
-                                               args.orbit_period, args.repair))))
+                                               args.orbit_period, args.repair, inputs))))
     return 0
 
 
 def cmd_day(args, status: RunStatus) -> int:
-    from .replan.day import DayConfig, closed_loop, day_document, summary_lines
+    from .replan.day import DAY_SETTINGS, DayConfig, closed_loop, day_document, summary_lines
     from .results.files import write_json
     from .solve import start_devices
 
     inst, plan = _day_inputs(args)
-    settings = Settings.resolve(args.config, vars(args), "day")
+    settings = Settings.resolve(args.config, vars(args), "day", base=DAY_SETTINGS)
     settings = settings.replace(devices=start_devices("day", settings.devices))
-    config = DayConfig(args.days, tuple(args.every), args.lead_scale, args.error_floor, args.orbit_period, args.repair, settings.seed)
+    config = DayConfig(args.days, tuple(args.every), args.lead_scale, args.error_floor, args.orbit_period, not args.fresh, settings.seed)
     note = None if args.quiet else (lambda line: print(f"jaxsat day: {line}", file=sys.stderr, flush=True))
     r = closed_loop(inst, settings, config, plan, note)
     print("\n".join(summary_lines(inst, r, args.days)))

@@ -171,9 +171,11 @@ class Settings:
         return cls.from_values(table, lambda key, msg: ConfigError(file, f"solve.{key}", msg), base)
 
     @classmethod
-    def resolve(cls, config_file: Path | None, flags: Mapping[str, Any], command: str = "solve") -> Settings:
-        """Defaults < `config_file` < `flags` (those not None), each validated where it came from."""
-        settings = cls.from_file(config_file) if config_file is not None else cls()
+    def resolve(cls, config_file: Path | None, flags: Mapping[str, Any], command: str = "solve",
+                base: Settings | None = None) -> Settings:
+        """Defaults (or `base`) < `config_file` < `flags` (those not None), each validated where it
+        came from."""
+        settings = cls.from_file(config_file, base) if config_file is not None else (base or cls())
         given = {key: value for key, value in flags.items() if key in RULES and value is not None}
         return cls.from_values(given, lambda key, msg: FlagError(f"jaxsat {command}", flag_name(key), msg), settings)
 

@@ -3,7 +3,9 @@
 For each set: one instance (9-60: data/sets/9-60/9-60_s0_00.json; 21-120: generated, seed 0, index
 0; onera-500: imported from ../shared/eosp with default options), its static plan solved once with
 the default pipeline at `--plan-limit` seconds (the day-ahead plan), then `jaxsat day --plan` with
-configs/replan.toml and --repair over `--days` days for each H of `--every`. The generated sets'
+configs/replan.toml (jaxsat day's defaults: each re-solve starts from the plan it replaces) over
+`--days` days for each H of `--every`. `--fresh` adds the ablation: re-solves from greedy instead
+(`--fresh --warm-start greedy`), written to WORK/<set>.fresh.day.json. The generated sets'
 orbits each count from their own start: they are placed on the day's clock every `--period` s.
 Each run writes WORK/<set>.day.json; `--tables` prints the RESULTS tables from those files.
 
@@ -23,7 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 # How every re-plan and the clairvoyant are solved (configs/replan.toml): start from the plan being
 # replaced (--repair), no greedy rebuild (1.6 s per ONERA-500 day), a short batched recreate pass, no bound.
-REPLAN = ["--config", str(ROOT / "configs" / "replan.toml"), "--repair"]
+REPLAN = ["--config", str(ROOT / "configs" / "replan.toml")]  # jaxsat day's defaults, written out
 
 
 def run(args: list[str]) -> str:
@@ -48,20 +50,27 @@ def instance(name: str, work: Path, eosp: Path) -> tuple[Path, float | None]:
 
 
 def table(work: Path, sets: list[str]) -> str:
-    lines = ["| set | days | policy | realised (mean ± se) | gain vs static [95 % CI] | share of the static-to-clairvoyant gap | re-plans/day | kept previous | seconds |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| set | days | policy | realised (mean ± se) | gain vs static [95 % CI] | share of the static-to-clairvoyant gap "
+             "| re-plans/day | kept previous | seconds |", "|---|---|---|---|---|---|---|---|---|"]
     for name in sets:
-        path = work / f"{name}.day.json"
-        if not path.exists():
-            continue
-        doc = json.loads(path.read_text())
-        for policy, s in doc["policies"].items():
-            gain = s.get("gain")
-            g = "—" if gain is None else f"{gain['mean']:+.2f} [{gain['ci95'][0]:+.2f}, {gain['ci95'][1]:+.2f}]"
-            share = "—" if s.get("gap_closed") is None else f"{100 * s['gap_closed']:.1f} %"
-            lines.append(f"| {name} | {doc['days']} | {policy} | {s['mean']:.2f} ± {s['se']:.2f} | {g} | {share} | "
-                         f"{s['replans_per_day']} | {s['kept_previous']} | {s['seconds']:.0f} |")
+        for variant, tag in (("day", ""), ("fresh.day", " (fresh)")):
+            path = work / f"{name}.{variant}.json"
+            if path.exists():
+                lines += _rows(name, json.loads(path.read_text()), tag)
     return "\n".join(lines)
+
+
+def _rows(name: str, doc: dict, tag: str) -> list[str]:
+    rows = []
+    for policy, s in doc["policies"].items():
+        if tag and policy == "static":
+            continue  # the same days and plan as the main run's
+        gain = s.get("gain")
+        g = "—" if gain is None else f"{gain['mean']:+.2f} [{gain['ci95'][0]:+.2f}, {gain['ci95'][1]:+.2f}]"
+        share = "—" if s.get("gap_closed") is None else f"{100 * s['gap_closed']:.1f} %"
+        rows.append(f"| {name} | {doc['days']} | {policy}{tag} | {s['mean']:.2f} ± {s['se']:.2f} | {g} | {share} | "
+                    f"{s['replans_per_day']} | {s['kept_previous']} | {s['seconds']:.0f} |")
+    return rows
 
 
 PERIOD = 5400.0
@@ -76,6 +85,7 @@ def main() -> None:
     ap.add_argument("--every", nargs="+", default=["3", "6"], help="hours")
     ap.add_argument("--plan-limit", type=float, default=30.0, help="--time-limit of the static plan's solve")
     ap.add_argument("--tables", action="store_true", help="only print the tables of the runs in --work")
+    ap.add_argument("--fresh", action="store_true", help="also run the ablation: re-solves from greedy, not from the plan")
     a = ap.parse_args()
     if not a.tables:
         a.work.mkdir(parents=True, exist_ok=True)
@@ -85,9 +95,11 @@ def main() -> None:
             plan = next((a.work / f"{name}-plan").glob("*.schedule.json"))
             clock = [] if period is None else ["--orbit-period", str(period)]
             t0 = time.perf_counter()
-            out = run(["day", str(path), "--plan", str(plan), "--days", str(a.days), "--every", *a.every, *clock, *REPLAN,
-                       "--quiet", "--out", str(a.work / f"{name}.day.json")])
+            day = ["day", str(path), "--plan", str(plan), "--days", str(a.days), "--every", *a.every, *clock, *REPLAN, "--quiet"]
+            out = run([*day, "--out", str(a.work / f"{name}.day.json")])
             print(out + f"({time.perf_counter() - t0:.0f} s)\n", flush=True)
+            if a.fresh:
+                print(run([*day, "--fresh", "--warm-start", "greedy", "--out", str(a.work / f"{name}.fresh.day.json")]), flush=True)
     print(table(a.work, a.sets))
 
 

@@ -250,6 +250,16 @@ def test_bad_replan_input_is_one_line_exit_2_nothing_written(tmp_path, capsys, e
     assert not out.exists()
 
 
+def test_the_input_schedule_is_never_overwritten(tmp_path, capsys):
+    plan = tmp_path / "hand-2x3.schedule.json"
+    plan.write_text(HAND_SCHEDULE.read_text())
+    before = plan.read_text()
+    assert main(["replan", str(HAND), str(plan), "--now", "21", *FLAGS, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "hand-2x3.schedule.json" in err[0] and "--out" in err[0], err
+    assert plan.read_text() == before and not (tmp_path / "hand-2x3.known.json").exists()
+
+
 def test_an_infeasible_plan_is_refused(tmp_path, capsys):
     doc = json.loads(HAND_SCHEDULE.read_text())
     doc["orbits"][0][1]["start"] = 12  # before window 1 opens

@@ -15,6 +15,9 @@ ROOT = Path(__file__).parent.parent
 
 def test_shipped_default_config_equals_the_built_in_defaults():
     assert Settings.from_file(ROOT / "configs" / "default.toml") == Settings()
+    from jaxsat.replan.day import DAY_SETTINGS
+
+    assert Settings.from_file(ROOT / "configs" / "replan.toml") == DAY_SETTINGS  # jaxsat day's defaults, written out
     assert Settings().as_dict() == DEFAULTS and set(DEFAULTS) == set(RULES)
 
 

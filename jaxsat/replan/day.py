@@ -2,12 +2,13 @@
 
 For D simulated days of one instance (truth and forecasts from weather.py, same draws for every
 policy, so the comparisons are paired):
-- static: the plan solved once from the instance's p, executed as is;
+- static: the plan made once from the instance's p (given, or solved with the settings), executed as is;
 - re-plan every H: the same plan, re-planned at t0, t0 + H, ... (t0 = the first window's opening)
   with the outcomes so far and the forecast issued then (replan.replan_many: all D days of one
   re-plan time in one call, so one compiled search per bucket serves them all);
-- clairvoyant: the same solver on the day's truth (only the clear windows, at p = 1), a heuristic
-  reference, so a lower estimate of what perfect knowledge is worth.
+- clairvoyant: the same solver on the day's truth (only the clear windows, at p = 1; with repair
+  started from the static plan's clear part), a heuristic reference, so a lower estimate of what
+  perfect knowledge is worth.
 A day's realised profit is Sum_i w_i [some executed observation of i was clear]. Results are means
 and standard errors over the days; a gain is the mean of the paired differences.
 """
@@ -34,6 +35,11 @@ from .weather import Weather
 DAY_FORMAT = "jaxsat.day.v1"
 MAX_REPLANS = 1000  # re-plan times per day and policy
 DAY_MEMORY_SHARE = 0.25  # of the machine's memory, for one batched solve of days
+# `jaxsat day`'s defaults (configs/replan.toml holds the same): hundreds of days per re-plan time
+# in one batched call, each re-solve started from the plan it replaces (repair): no greedy rebuild
+# (1.6 s per ONERA-500 day), one tree simulation, a short batched recreate pass, no bound.
+DAY_SETTINGS = Settings().replace(warm_start="none", simulations=1, batch_rollouts=8, recreate_steps=50, recreate_lanes=32,
+                                  recreate_chains=1, bound_iterations=0)
 
 
 @dataclass
@@ -85,7 +91,7 @@ class DayConfig:
     lead_scale_hours: float = 6.0  # tau: lead time adding error variance 1 (weather.py)
     error_floor: float = 0.5  # f: the error variance no forecast resolves
     orbit_period: float | None = None  # DayClock
-    repair: bool = False  # every re-plan (and the clairvoyant) also starts from the plan it replaces
+    repair: bool = True  # every re-plan (and the clairvoyant) also starts from the plan it replaces
     seed: int = 0  # the weather's draws
 
 
@@ -147,7 +153,12 @@ def closed_loop(inst: Instance, settings: Settings, config: DayConfig, plan: lis
     hints = [_kept_windows(plan, per_orbit(weather.clear[d])) for d in range(days)] if config.repair else None
     values = np.array([r.report.value for r in solve_in_batches(truths, settings, shape, hints, batch)])
     results["clairvoyant"] = PolicyResult(values, values, seconds=time.perf_counter() - t0)
-    details = {"first": first, "last": last, "replan_times": schedules, "days_per_call": batch}
+    details = {"first": first, "last": last, "replan_times": schedules, "days_per_call": batch, "normalized": settings.normalize}
+    if settings.normalize:  # every number as a share of the total profit
+        total = float(inst.profit.sum())
+        for r in results.values():
+            r.realised, r.expected = r.realised / total, r.expected / total
+        static_value /= total
     return DayResult(results, weather, static_value, time.perf_counter() - t_start, details)
 
 
@@ -214,6 +225,7 @@ def day_document(inst: Instance, result: DayResult, settings: Settings, config: 
         "horizon": [result.details["first"], result.details["last"]],
         "replan_times": result.details["replan_times"],
         "static_expected_value": result.static_expected,
+        "normalized": result.details["normalized"],  # values / the total profit
         "policies": {name: {**r.summary(static, clairvoyant), "realised": r.realised.tolist()}
                      for name, r in result.policies.items()},
         "seconds": result.seconds,

@@ -137,6 +137,7 @@ class ReplanRequest:
     forecast: Path | None = None
     orbit_period: float | None = None
     repair: bool = False  # the previous plan's remainder also starts the improvement (replan_many)
+    inputs: tuple[Path, ...] = ()  # every file the command reads (instance, schedule, config): never overwritten
 
 
 def replan_file(request: ReplanRequest) -> list[str]:
@@ -154,7 +155,7 @@ def replan_file(request: ReplanRequest) -> list[str]:
     outcomes = load_outcomes(request.outcomes, inst, fixed, clock, request.now)
     forecast = load_forecast(request.forecast, inst, clock, request.now)
     names = [f"{inst.name}.schedule.json", f"{inst.name}.known.json"]
-    check_output_folder(request.out, names, [p for p in (request.outcomes, request.forecast) if p is not None])
+    check_output_folder(request.out, names, [*request.inputs, *(p for p in (request.outcomes, request.forecast) if p is not None)])
     known = known_instance(inst, outcomes, forecast)
     sources = {"day_instance_sha256": inst.digest,
                "outcomes": _source(request.outcomes, outcomes), "forecast": _source(request.forecast, forecast)}

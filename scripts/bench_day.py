@@ -53,21 +53,27 @@ def table(work: Path, sets: list[str]) -> str:
     lines = ["| set | days | policy | realised (mean ± se) | gain vs static [95 % CI] | share of the static-to-clairvoyant gap "
              "| re-plans/day | kept previous | seconds |", "|---|---|---|---|---|---|---|---|---|"]
     for name in sets:
-        for variant, tag in (("day", ""), ("fresh.day", " (fresh)")):
-            path = work / f"{name}.{variant}.json"
-            if path.exists():
-                lines += _rows(name, json.loads(path.read_text()), tag)
+        main_path = work / f"{name}.day.json"
+        if not main_path.exists():
+            continue
+        main = json.loads(main_path.read_text())
+        lines += _rows(name, main, "", main)
+        fresh = work / f"{name}.fresh.day.json"
+        if fresh.exists():
+            lines += _rows(name, json.loads(fresh.read_text()), " (fresh)", main)
     return "\n".join(lines)
 
 
-def _rows(name: str, doc: dict, tag: str) -> list[str]:
+def _rows(name: str, doc: dict, tag: str, main: dict) -> list[str]:
+    """The table's rows of one run; shares are of the main run's static-to-clairvoyant gap (same days)."""
+    gap = main["policies"]["clairvoyant"]["mean"] - main["policies"]["static"]["mean"]
     rows = []
     for policy, s in doc["policies"].items():
         if tag and policy == "static":
             continue  # the same days and plan as the main run's
         gain = s.get("gain")
         g = "—" if gain is None else f"{gain['mean']:+.2f} [{gain['ci95'][0]:+.2f}, {gain['ci95'][1]:+.2f}]"
-        share = "—" if s.get("gap_closed") is None else f"{100 * s['gap_closed']:.1f} %"
+        share = "—" if gain is None or policy == "clairvoyant" else f"{100 * gain['mean'] / gap:.1f} %"
         rows.append(f"| {name} | {doc['days']} | {policy}{tag} | {s['mean']:.2f} ± {s['se']:.2f} | {g} | {share} | "
                     f"{s['replans_per_day']} | {s['kept_previous']} | {s['seconds']:.0f} |")
     return rows

@@ -44,7 +44,7 @@ bench-time-limit: $(STAMP)
 	mkdir -p results && scripts/bench-time-limit.sh results/time-limit.jsonl | tee results/time-limit.md
 
 ## ONERA's one-shot files, every solver at 30 s (docs/RESULTS.md "ONERA"): about 30 min; needs ../shared/eosp.
-## The closed-loop day on 9-60, 21-120 and ONERA-500, 200 days each (docs/RESULTS.md "Re-planning"): about 30 min; needs ../shared/eosp.
+## The closed-loop day on 9-60, 21-120 and ONERA-500, 200 days each (docs/RESULTS.md "Re-planning"): up to an hour (ONERA-500); needs ../shared/eosp.
 bench-day: $(STAMP)
 	mkdir -p results/day && $(BIN)/python scripts/bench_day.py --work results/day | tee results/day/tables.md
 

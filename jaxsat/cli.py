@@ -80,12 +80,6 @@ def _add_clock(parser: argparse.ArgumentParser) -> None:
                              "their own clock, like every generated set); default: every orbit's times are on one clock")
 
 
-def _add_repair(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--repair", action="store_true",
-                        help="start the re-solve from the previous plan's remainder too (default: from greedy and the "
-                             "tree only; the previous plan is kept wherever the re-solve does not beat it)")
-
-
 class Parser(argparse.ArgumentParser):
     """argparse with its usage errors on one line, like every other bad input: `jaxsat: error:
     jaxsat solve: --seed: invalid int value: 'x'`, exit 2 (`--help` still prints the usage)."""
@@ -127,7 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
     replan.add_argument("--outcomes", type=_path, metavar="JSON", help="clear / clouded per executed observation (docs/replan.md)")
     replan.add_argument("--forecast", type=_path, metavar="JSON", help="new p for windows still ahead (docs/replan.md)")
     _add_clock(replan)
-    _add_repair(replan)
+    replan.add_argument("--repair", action="store_true",
+                        help="start the re-solve from the previous plan's remainder too (default: from greedy and the "
+                             "tree only; the previous plan is kept wherever the re-solve does not beat it)")
     replan.add_argument("--config", type=_path, help="TOML file with a [solve] table: how the rest is re-solved")
     _add_settings(replan)
     replan.add_argument("--out", type=_path, required=True, metavar="DIR",

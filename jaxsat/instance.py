@@ -332,9 +332,10 @@ def read_text(path: str | Path) -> str:
     return decode_text(path, read_bytes(path))
 
 
-def read_strict_json(path: str | Path, what: str) -> Any:
+def read_strict_json(path: str | Path, what: str, data: bytes | None = None) -> Any:
     """A JSON file read strictly: UTF-8, no NaN / Infinity literals, no duplicate keys; anything
-    else is an InstanceError naming the file (`what`: "a schedule", for the messages)."""
+    else is an InstanceError naming the file (`what`: "a schedule", for the messages). `data`: the
+    file's bytes, where the caller has read them already (a pipe can be read only once)."""
     file = str(path)
 
     def pairs(items):
@@ -348,7 +349,7 @@ def read_strict_json(path: str | Path, what: str) -> Any:
     def constant(name):
         raise InstanceError(file, "$", f"non-finite literal {name} is not allowed")
 
-    text = read_text(path)
+    text = read_text(path) if data is None else decode_text(path, data)
     try:
         return json.loads(text, object_pairs_hook=pairs, parse_constant=constant)
     except RecursionError:

@@ -301,14 +301,20 @@ def _answer_once(reply: bytes) -> tuple[socket.socket, int]:
     return server, server.getsockname()[1]
 
 
-def test_listener_that_is_not_a_jaxsat_process_0_is_one_line(tmp_path):
-    server, port = _answer_once(b"HTTP/1.0 400 Bad Request\r\n\r\n")
-    p = subprocess.run(_solve_cmd(SET_9_10[:2], tmp_path / "o", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
+def _peer_against(reply: bytes, files, out: Path, timeout: float):
+    """Run process 1 of two against a process 0 played by `_answer_once(reply)`: (the finished
+    process, its error lines)."""
+    server, port = _answer_once(reply)
+    p = subprocess.run(_solve_cmd(files, out, "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
                                   "--process-id", "1", "--join-timeout", "20"),
-                       capture_output=True, text=True, env=ENV, timeout=120)
+                       capture_output=True, text=True, env=ENV, timeout=timeout)
     server.close()
+    return p, _error_lines(p.stderr)
+
+
+def test_listener_that_is_not_a_jaxsat_process_0_is_one_line(tmp_path):
+    p, lines = _peer_against(b"HTTP/1.0 400 Bad Request\r\n\r\n", SET_9_10[:2], tmp_path / "o", 120)
     assert p.returncode == 2, p.stderr[-2000:]
-    lines = _error_lines(p.stderr)
     assert len(lines) == 1 and "not a jaxsat process 0" in lines[0] and "HTTP/1.0 400" in lines[0], p.stderr[-2000:]
     assert not (tmp_path / "o").exists()
 
@@ -318,13 +324,8 @@ def test_peer_whose_process_0_is_lost_keeps_its_share(tmp_path):
     share, then says in one line that process 0 was lost, exit 3."""
     from jaxsat.parallel.processes import PROTOCOL
 
-    server, port = _answer_once(f"{PROTOCOL} ok\n".encode())
     files = SET_9_10[:2]
-    p = subprocess.run(_solve_cmd(files, tmp_path, "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
-                                  "--process-id", "1", "--join-timeout", "20"),
-                       capture_output=True, text=True, env=ENV, timeout=300)
-    server.close()
+    p, lines = _peer_against(f"{PROTOCOL} ok\n".encode(), files, tmp_path, 300)
     assert p.returncode == 3, p.stderr[-2000:]
-    lines = _error_lines(p.stderr)
     assert len(lines) == 1 and "process 0" in lines[0] and "was lost" in lines[0], p.stderr[-2000:]
     assert sorted(q.name for q in tmp_path.glob("*.schedule.json")) == [f"{files[1].stem}.schedule.json"]

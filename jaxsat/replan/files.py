@@ -12,9 +12,10 @@ naming the file and the entry (exit 2, nothing written).
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
-from ..instance import Instance, _Reader, read_strict_json
+from ..instance import Instance, _Reader, read_bytes, read_strict_json
 from ..numerics import TIME_TOL
 from .residual import DayClock, Fixed
 
@@ -23,9 +24,11 @@ FORECAST_FORMAT = "jaxsat.forecast.v1"
 
 
 def _entries(path: Path, inst: Instance, fmt: str, key: str, fields: set[str]):
-    """(reader, [(JSON path, orbit, window, entry)]) of a file of `fmt` listing `key` entries."""
+    """(reader, [(JSON path, orbit, window, entry)], SHA-256 of the bytes parsed) of a file of
+    `fmt` listing `key` entries; the file is read once."""
     r = _Reader(str(path))
-    top = r.obj(read_strict_json(path, f"a {fmt} file"), "$", {"format", "instance", key}, {"format", "instance", key})
+    data = read_bytes(path)
+    top = r.obj(read_strict_json(path, f"a {fmt} file", data), "$", {"format", "instance", key}, {"format", "instance", key})
     if top["format"] != fmt:
         r.fail("$.format", f"expected {fmt!r}, got {top['format']!r}")
     if top["instance"] != inst.name:
@@ -44,16 +47,23 @@ def _entries(path: Path, inst: Instance, fmt: str, key: str, fields: set[str]):
             r.fail(where, f"orbit {k} window {j} is already given at {seen[(k, j)]}")
         seen[(k, j)] = where
         out.append((where, k, j, entry))
-    return r, out
+    return r, out, hashlib.sha256(data).hexdigest()
 
 
-def load_outcomes(path: Path | None, inst: Instance, fixed: Fixed, clock: DayClock, now: float) -> dict[tuple[int, int], bool]:
+def _source(path: Path, sha256: str, entries: dict) -> dict:
+    """Where outcomes or a forecast came from, for the schedule's solver block."""
+    return {"file": str(path), "sha256": sha256, "entries": len(entries)}
+
+
+def load_outcomes(path: Path | None, inst: Instance, fixed: Fixed, clock: DayClock,
+                  now: float) -> tuple[dict[tuple[int, int], bool], dict | None]:
     """{(orbit, window): clear} of the observations that are over at `now`. An entry must name an
     observation of the schedule that started before T and ended by T (one in progress has no
-    outcome yet). Executed observations without an entry stay uncertain (their p counts)."""
+    outcome yet). Executed observations without an entry stay uncertain (their p counts). Also
+    returns where they came from (file, SHA-256, entries; None without a file)."""
     if path is None:
-        return {}
-    r, entries = _entries(path, inst, OUTCOMES_FORMAT, "observations", {"orbit", "window", "clear"})
+        return {}, None
+    r, entries, sha256 = _entries(path, inst, OUTCOMES_FORMAT, "observations", {"orbit", "window", "clear"})
     out = {}
     for where, k, j, entry in entries:
         if not isinstance(entry["clear"], bool):
@@ -66,14 +76,16 @@ def load_outcomes(path: Path | None, inst: Instance, fixed: Fixed, clock: DayClo
             r.fail(where, f"orbit {k} window {j} is still in progress at --now {now:g} (it ends at {clock.offsets[k] + end:g}): "
                           "its outcome is not known yet")
         out[(k, j)] = entry["clear"]
-    return out
+    return out, _source(path, sha256, out)
 
 
-def load_forecast(path: Path | None, inst: Instance, clock: DayClock, now: float) -> dict[tuple[int, int], float]:
-    """{(orbit, window): p} for windows that can still start at or after `now`."""
+def load_forecast(path: Path | None, inst: Instance, clock: DayClock,
+                  now: float) -> tuple[dict[tuple[int, int], float], dict | None]:
+    """{(orbit, window): p} for windows that can still start at or after `now`, and where they came
+    from (as load_outcomes)."""
     if path is None:
-        return {}
-    r, entries = _entries(path, inst, FORECAST_FORMAT, "windows", {"orbit", "window", "p"})
+        return {}, None
+    r, entries, sha256 = _entries(path, inst, FORECAST_FORMAT, "windows", {"orbit", "window", "p"})
     out = {}
     for where, k, j, entry in entries:
         p = r.number(entry["p"], f"{where}.p", minimum=0.0)
@@ -84,4 +96,4 @@ def load_forecast(path: Path | None, inst: Instance, clock: DayClock, now: float
             r.fail(where, f"orbit {k} window {j} can no longer start at --now {now:g} (its latest start is "
                           f"{clock.offsets[k] + latest:g}): a forecast is for windows still ahead")
         out[(k, j)] = p
-    return out
+    return out, _source(path, sha256, out)

@@ -11,14 +11,13 @@ plan) -> the checked document of the whole day.
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..check import CheckReport
 from ..errors import FlagError
-from ..instance import Instance, instance_to_json, read_bytes
+from ..instance import Instance, instance_to_json
 from ..pipeline import solve_instances
 from ..results.files import check_output_folder, write_json
 from ..schedule import Plan, checked_document, plan_value
@@ -152,13 +151,12 @@ def replan_file(request: ReplanRequest) -> list[str]:
                                                    "(the first window's opening to the last one's closing)")
     plan = [[(o["window"], float(o["start"])) for o in seq] for seq in request.schedule["orbits"]]
     fixed = fixed_prefix(inst, plan, clock, request.now)
-    outcomes = load_outcomes(request.outcomes, inst, fixed, clock, request.now)
-    forecast = load_forecast(request.forecast, inst, clock, request.now)
+    outcomes, outcomes_source = load_outcomes(request.outcomes, inst, fixed, clock, request.now)
+    forecast, forecast_source = load_forecast(request.forecast, inst, clock, request.now)
     names = [f"{inst.name}.schedule.json", f"{inst.name}.known.json"]
     check_output_folder(request.out, names, [*request.inputs, *(p for p in (request.outcomes, request.forecast) if p is not None)])
     known = known_instance(inst, outcomes, forecast)
-    sources = {"day_instance_sha256": inst.digest,
-               "outcomes": _source(request.outcomes, outcomes), "forecast": _source(request.forecast, forecast)}
+    sources = {"day_instance_sha256": inst.digest, "outcomes": outcomes_source, "forecast": forecast_source}
     r = replan_many([Day(known, plan, clock, request.now)], settings, [sources], repair=request.repair)[0]
     if settings.normalize:
         r.document["normalized_value"] = r.report.value / float(inst.profit.sum())
@@ -177,9 +175,3 @@ def replan_file(request: ReplanRequest) -> list[str]:
         f"checked schedule written to {request.out / names[0]} (the day as known: {request.out / names[1]})",
     ]
 
-
-def _source(path: Path | None, entries: dict) -> dict | None:
-    """Where outcomes or a forecast came from: the file, its SHA-256 and how many entries."""
-    if path is None:
-        return None
-    return {"file": str(path), "sha256": hashlib.sha256(read_bytes(path)).hexdigest(), "entries": len(entries)}

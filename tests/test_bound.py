@@ -2,8 +2,10 @@
 instances, fixed and agile windows, budgets that bind; CP-SAT's proven optimum on 9-10 files), the
 orbit DP equal to a plain enumeration, the bound never rising with more iterations, the command."""
 
+from functools import partial
 from pathlib import Path
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -45,6 +47,19 @@ def test_bound_never_rises_with_more_iterations(tiny_pairs):
     assert np.all(runs[2] >= optima[:40] - 1e-9) and np.sum(runs[2] < runs[0] - 1e-9) > 20  # and it does fall
 
 
+def test_dual_step_compiles_once_across_chunks(tiny_pairs, monkeypatch):
+    """A timed bound runs in chunks: every chunk after the first reuses its executable (the first
+    chunk's inputs once were weakly typed, and the second chunk compiled again)."""
+    from jaxsat.bound import lagrange
+
+    chex.clear_trace_counter()
+    traced = jax.jit(chex.assert_max_traces(lagrange._descend_steps, n=1), static_argnames=("steps", "ordered"))
+    monkeypatch.setattr(lagrange, "_descend", traced)
+    insts, _ = tiny_pairs
+    results = lagrange.lagrangian_bounds(insts[1:8:2], iterations=30, chunk=10)  # fixed windows: the ordered DP
+    assert all(r.iterations == 30 for r in results)
+
+
 def _plain_longest_path(prize, units, follows, cost):
     """Every path in start order (subsets, each consecutive pair an edge) within the labels, each
     edge's cost taken off."""
@@ -82,6 +97,27 @@ def test_orbit_dp_equals_plain_enumeration():
                 assert list(pred) == [-1] + list(picked[:-1])  # one path, in start order
                 worth = prize[b][picked].sum() - sum(cost[b][u, v] for u, v in zip(picked, picked[1:]))
                 assert float(worth) == pytest.approx(want, abs=1e-9)
+
+
+def test_unsequenced_orbit_dp_equals_plain_enumeration():
+    """The running-max kernel of an unsequenced orbit (every earlier window may precede, no edge
+    cost): the same value as plain enumeration, and a path worth it."""
+    rng = np.random.default_rng(4)
+    dp = jax.jit(jax.vmap(partial(longest_path, ordered=False)))
+    w = 8
+    follows = np.broadcast_to(np.triu(np.ones((w, w), bool), 1), (20, w, w))
+    with jax.enable_x64(True):
+        for _ in range(4):
+            prize = rng.normal(0.3, 1.0, (20, w))
+            units = rng.integers(0, 25, (20, w)).astype(np.int32)
+            value, chosen, before = dp(jnp.asarray(prize), jnp.asarray(units), jnp.asarray(follows), jnp.zeros((20, w, w)))
+            for b in range(20):
+                want = _plain_longest_path(prize[b], units[b], follows[b], np.zeros((w, w)))
+                assert float(value[b]) == pytest.approx(want, abs=1e-9)
+                picked = np.flatnonzero(np.asarray(chosen[b]))
+                assert list(np.asarray(before[b])[picked]) == [-1] + list(picked[:-1])
+                assert float(prize[b][picked].sum()) == pytest.approx(want, abs=1e-9)
+                assert units[b][picked].sum() <= MEMORY_UNITS
 
 
 def test_dual_problem_orders_windows_and_keeps_every_feasible_pair(hand_instance):

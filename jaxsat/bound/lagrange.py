@@ -166,43 +166,56 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None)
                        slack=np.float64(float(inst.profit.sum()) * EPS))
 
 
-def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost: chex.Array | None = None
-                 ) -> tuple[chex.Array, chex.Array, chex.Array]:
+def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost: chex.Array | None = None,
+                 ordered: bool = True) -> tuple[chex.Array, chex.Array, chex.Array]:
     """(value, [W] bool chosen, [W] int32 predecessor on the path or -1) of the best path over
     windows in start order using at most MEMORY_UNITS memory labels; a path may be empty.
     prize: [W] (-inf for padding), units: [W], follows: [W, W] (u -> v), cost: [W, W] taken off
     for each edge u -> v on the path (default none). best[v, c]: the best path ending at v using
-    at most c labels."""
+    at most c labels. `ordered=False` (static) is for an orbit whose every earlier window may
+    precede v at no cost (an unsequenced orbit: follows = strictly upper triangle, cost 0): the
+    same values from a running max over the earlier rows, [C] work per window instead of [W, C]."""
     w, cap = prize.shape[0], MEMORY_UNITS + 1
     levels = jnp.arange(cap, dtype=jnp.int32)
+    # Rows by the later window, so each step reads one contiguous row (v's predecessors).
+    # An edge that may not be taken costs +inf (best is never +inf, so best - cost is never NaN).
+    cost_v = jnp.where(follows, 0.0 if cost is None else cost, jnp.inf).T
 
-    def step(carry, v):
-        best, pred = carry
+    def step(best, v):
         before = levels - units[v]  # labels left for the path before v
         fits = before >= 0
         # The best predecessor per label count, then shifted by v's labels: the shift is the same
-        # for every predecessor, so the [W, C] work is one masked max and the gather is [C].
-        edge = best if cost is None else best - cost[:, v][:, None]
-        into = jnp.where(follows[:, v][:, None], edge, -jnp.inf)  # [W, C]: path ending at u, then v
-        u_at = jnp.argmax(into, axis=0).astype(jnp.int32)  # [C]
-        top = jnp.max(into, axis=0)
-        at = jnp.maximum(before, 0)
-        u = u_at[at]
-        came = jnp.where(fits, top[at], -jnp.inf)
-        value = jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)
-        best = best.at[v].set(value)
-        pred = pred.at[v].set(jnp.where(came > 0.0, u, jnp.int32(-1)))
-        return (best, pred), None
+        # for every predecessor, so the [W, C] work is one masked max and the gather is [C]. Only
+        # values here: the path is read back afterwards, which costs [W] per window on it.
+        top = jnp.max(best - cost_v[v][:, None], axis=0)
+        came = jnp.where(fits, top[jnp.maximum(before, 0)], -jnp.inf)
+        return best.at[v].set(jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)), None
 
-    start = (jnp.full((w, cap), -jnp.inf, prize.dtype), jnp.full((w, cap), -1, jnp.int32))
-    (best, pred), _ = jax.lax.scan(step, start, jnp.arange(w, dtype=jnp.int32))
+    def knapsack_step(carry, v):
+        best, top = carry  # top[c]: the best path ending before v with at most c labels
+        before = levels - units[v]
+        fits = before >= 0
+        came = jnp.where(fits, top[jnp.maximum(before, 0)], -jnp.inf)
+        value = jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)
+        return (best.at[v].set(value), jnp.maximum(top, value)), None
+
+    empty = jnp.full((w, cap), -jnp.inf, prize.dtype)
+    if ordered:
+        best, _ = jax.lax.scan(step, empty, jnp.arange(w, dtype=jnp.int32))
+    else:
+        (best, _), _ = jax.lax.scan(knapsack_step, (empty, jnp.full(cap, -jnp.inf, prize.dtype)), jnp.arange(w, dtype=jnp.int32))
     end = jnp.argmax(best[:, -1]).astype(jnp.int32)  # at most every label: the last column
     value = jnp.maximum(best[end, -1], 0.0)
 
     def back(carry):
+        # v's predecessor: the u whose path (with v's labels taken off) gave best[v, level], if it
+        # was worth anything (a path whose best before v is <= 0 starts at v)
         node, level, chosen, before = carry
-        u = pred[node, level]
-        return u, level - units[node], chosen.at[node].set(True), before.at[node].set(u)
+        left = level - units[node]
+        came = best[:, jnp.maximum(left, 0)] - cost_v[node]
+        u = jnp.argmax(came).astype(jnp.int32)
+        u = jnp.where(came[u] > 0.0, u, jnp.int32(-1))
+        return u, left, chosen.at[node].set(True), before.at[node].set(u)
 
     first = (jnp.where(best[end, -1] > 0.0, end, jnp.int32(-1)), jnp.int32(cap - 1), jnp.zeros(w, bool),
              jnp.full(w, -1, jnp.int32))
@@ -238,8 +251,9 @@ def _relaxed_task(w, lam, a, slots):
     return value, jnp.zeros_like(take).at[order].set(take)
 
 
-def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array):
-    """(L, subgradient wrt lambda [M * W], wrt mu [M], wrt nu [M]) at these prices (one instance)."""
+def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array, ordered: bool = True):
+    """(L, subgradient wrt lambda [M * W], wrt mu [M], wrt nu [M]) at these prices (one instance).
+    `ordered=False` (static): no orbit is sequenced (see longest_path)."""
     m, w = problem.valid.shape
     lam_t = lam[problem.task_windows]  # [N, R]
     ex_value, ex_pick = jax.vmap(_exact_task, in_axes=(0, 0, 0, 0, None))(
@@ -254,7 +268,8 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
 
     prize = lam.reshape(m, w) - mu[:, None] * problem.memory - nu[:, None] * problem.energy
     prize = jnp.where(problem.valid, prize, -jnp.inf)
-    value, chosen, before = jax.vmap(longest_path)(prize, problem.units, problem.follows, nu[:, None, None] * problem.slew)
+    value, chosen, before = jax.vmap(partial(longest_path, ordered=ordered))(
+        prize, problem.units, problem.follows, nu[:, None, None] * problem.slew)
     orbits = jnp.sum(value + mu * problem.memory_capacity + nu * problem.energy_capacity)
 
     x = chosen.astype(prize.dtype)
@@ -267,8 +282,7 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
     return tasks + orbits + problem.slack, g_lam, g_mu, g_nu
 
 
-@partial(jax.jit, static_argnames=("steps",))
-def _descend(problems: DualProblem, lam, mu, nu, target, theta, best, stall, steps: int):
+def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stall, steps: int, ordered: bool):
     """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta, the
     lowest bound and the steps since it last fell (carried from chunk to chunk, so the step halves
     after PATIENCE stalled steps whatever the chunk size)."""
@@ -276,7 +290,7 @@ def _descend(problems: DualProblem, lam, mu, nu, target, theta, best, stall, ste
     def one(problem, lam, mu, nu, target, theta, best, stall):
         def body(_, carry):
             lam, mu, nu, theta, best, stall = carry
-            value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu)
+            value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu, ordered)
             improved = value < best - 1e-9 * jnp.maximum(1.0, jnp.abs(best))
             best = jnp.minimum(best, value)
             stall = jnp.where(improved, 0, stall + 1)
@@ -296,6 +310,10 @@ def _descend(problems: DualProblem, lam, mu, nu, target, theta, best, stall, ste
         return jax.lax.fori_loop(0, steps, body, (lam, mu, nu, theta, best, stall))
 
     return jax.vmap(one)(problems, lam, mu, nu, target, theta, best, stall)
+
+
+# A module global looked up at call time, so a test can wrap it (chex.assert_max_traces).
+_descend = jax.jit(_descend_steps, static_argnames=("steps", "ordered"))
 
 
 @dataclass
@@ -318,20 +336,24 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
         shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
         problems = [dual_problem(i, shape) for i in instances]
         batch = jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems)
+        # the full DP only where some real orbit keeps its order (padding orbits have no windows)
+        ordered = any(bool(p.sequenced[: i.num_orbits].any()) for p, i in zip(problems, instances))
         m_pad = shape[0]
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
         lam = jnp.asarray(lam)
         mu = jnp.zeros((len(instances), m_pad))
         nu = jnp.zeros((len(instances), m_pad))
         target = jnp.asarray(np.asarray(targets if targets is not None else [0.0] * len(instances), float))
-        theta = jnp.full(len(instances), 1.0)
-        best = jnp.full(len(instances), jnp.inf)
+        # float64 named: a Python scalar would make them weakly typed, unlike what a chunk returns,
+        # and the second chunk would compile again (seconds of the bound's share on large shapes)
+        theta = jnp.full(len(instances), 1.0, jnp.float64)
+        best = jnp.full(len(instances), jnp.inf, jnp.float64)
         stall = jnp.zeros(len(instances), jnp.int32)
         done = 0
         while done < iterations:
             steps = min(chunk, iterations - done)
             lam, mu, nu, theta, best, stall = jax.block_until_ready(
-                _descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps))
+                _descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, ordered=ordered))
             done += steps
             if time_limit is not None and time.perf_counter() - t0 >= time_limit:
                 break

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from .baselines.greedy import greedy_until
-from .bound import lagrangian_bounds
+from .bound import compile_in_background, lagrangian_bounds
 from .check import expected_value
 from .engine import Solver, SolveResult
 from .improve import orbit_ascent, recreate_pass
@@ -38,6 +38,8 @@ from .settings import Settings
 WARM_START_SHARE = 0.3
 # With a time limit, the upper bound (bound/lagrange.py) gets this share of it, after the search.
 BOUND_SHARE = 0.1
+# Dual steps between the bound's clock checks, with a time limit (True) and without.
+BOUND_CHUNK = {True: 10, False: 50}
 # The `winner` a schedule names when the improvement pass raised it (summary.csv's column).
 WINNER = {"recreate": "recreate", "orbits": "ascent"}
 
@@ -54,9 +56,15 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     limit = settings.time_limit
     reserve = BOUND_SHARE * limit if limit is not None and settings.bound_iterations > 0 else None
     search_limit = None if limit is None else limit - (reserve or 0.0)
+    # Under a time limit the bound's dual step compiles beside the search, so that its share of
+    # the limit buys steps (on 21-120 the compile alone took 1.4 s of a 3 s share).
+    compiling = (compile_in_background(instances, settings.bound_iterations, BOUND_CHUNK[True])
+                 if reserve is not None and settings.gap_limit is None else None)
     warm = _warm_start(instances, settings, search_limit)
     if settings.gap_limit is None:
         results = _search(instances, settings, search_limit, progress, warm, shape=shape, hints=hints)
+        if compiling is not None:
+            compiling.join()
         return _with_bounds(results, settings, reserve) if settings.bound_iterations > 0 else results
     starts = warm.windows if settings.warm_start == "greedy" else [[[] for _ in inst.orbits] for inst in instances]
     early = _bounds(instances, starts, [expected_value(inst, w) for inst, w in zip(instances, starts)], settings, reserve)
@@ -175,7 +183,7 @@ def _with_bounds(results: list[SolveResult], settings: Settings, time_limit: flo
 
 def _bounds(instances, starts, values, settings: Settings, time_limit: float | None):
     """The Lagrangian bounds of `instances`, all in one batched call, from `starts` (window sequences)."""
-    return lagrangian_bounds(instances, values, settings.bound_iterations, chunk=10 if time_limit is not None else 50,
+    return lagrangian_bounds(instances, values, settings.bound_iterations, chunk=BOUND_CHUNK[time_limit is not None],
                              time_limit=time_limit, starts=starts)
 
 
@@ -184,7 +192,7 @@ def _attach_bounds(results: list[SolveResult], bounds, settings: Settings) -> li
     out = []
     for r, b in zip(results, bounds):
         gap = 1.0 - r.report.value / b.bound if b.bound > 0 else 0.0
-        block = {"method": "lagrange", "value": b.bound, "gap": gap, "iterations": b.iterations}
+        block = {"method": "lagrange", "value": b.bound, "gap": gap, "iterations": b.iterations, "memory_labels": b.labels}
         if settings.gap_limit is not None:  # the bound came first, from the warm start; was the limit met?
             block.update(gap_limit=settings.gap_limit / 100.0, within_gap_limit=bool(gap <= settings.gap_limit / 100.0))
         # The limit the user gave (the search's own share stays in search_time_limit).

@@ -53,11 +53,27 @@ def test_dual_step_compiles_once_across_chunks(tiny_pairs, monkeypatch):
     from jaxsat.bound import lagrange
 
     chex.clear_trace_counter()
-    traced = jax.jit(chex.assert_max_traces(lagrange._descend_steps, n=1), static_argnames=("steps", "ordered"))
+    traced = jax.jit(chex.assert_max_traces(lagrange._descend_steps, n=1), static_argnames=lagrange.DESCEND_STATIC)
     monkeypatch.setattr(lagrange, "_descend", traced)
     insts, _ = tiny_pairs
     results = lagrange.lagrangian_bounds(insts[1:8:2], iterations=30, chunk=10)  # fixed windows: the ordered DP
     assert all(r.iterations == 30 for r in results)
+
+
+def test_background_compile_is_the_one_the_bound_uses(tiny_pairs, monkeypatch):
+    """The pipeline compiles the dual step beside the search (compile_in_background); the bound
+    that follows, with another start, runs on that executable: one trace in all."""
+    from jaxsat.bound import lagrange
+
+    chex.clear_trace_counter()
+    traced = jax.jit(chex.assert_max_traces(lagrange._descend_steps, n=1), static_argnames=lagrange.DESCEND_STATIC)
+    monkeypatch.setattr(lagrange, "_descend", traced)
+    insts, optima = tiny_pairs
+    batch = insts[0:10:2]  # agile windows: the knapsack kernel
+    lagrange.compile_in_background(batch, iterations=20, chunk=10).join()
+    assert traced._cache_size() == 1
+    results = lagrange.lagrangian_bounds(batch, [0.5 * v for v in optima[0:10:2]], iterations=20, chunk=10)
+    assert traced._cache_size() == 1 and all(r.bound >= v - 1e-9 for r, v in zip(results, optima[0:10:2]))
 
 
 def _plain_longest_path(prize, units, follows, cost):

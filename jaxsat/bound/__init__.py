@@ -5,7 +5,8 @@
 - `rows`: what `jaxsat bound` prints (a schedule's value, the bound, the gap).
 """
 
-from .lagrange import BoundResult, DualProblem, dual_problem, dual_value, lagrangian_bounds, longest_path
+from .lagrange import BoundResult, DualProblem, compile_in_background, dual_problem, dual_value, lagrangian_bounds, longest_path
 from .rows import bound_rows
 
-__all__ = ["BoundResult", "bound_rows", "DualProblem", "dual_problem", "dual_value", "lagrangian_bounds", "longest_path"]
+__all__ = ["BoundResult", "bound_rows", "compile_in_background", "DualProblem", "dual_problem", "dual_value", "lagrangian_bounds",
+           "longest_path"]

@@ -18,9 +18,9 @@ which is larger (the objective is concave in y = sum a x), solved in closed form
 in increasing lambda_v / a_v. The orbit problem is a longest path over the orbit's windows in start order, with
 an edge u -> v where v can follow u (end of u + setup u->v <= start of v, in the checker's
 arithmetic) and memory in the labels: each window's memory need is rounded down to a whole number
-of MEMORY_UNITS-ths of the orbit's capacity (so every feasible schedule stays within the rounded
-capacity) and the DP keeps the best path per memory used; memory is priced too (mu_k), which
-recovers what the rounding gives away. Where an orbit has agile windows (latest
+of L-ths of the orbit's capacity (L labels, 48 to 384 by the batch's size: memory_labels; so every
+feasible schedule stays within the rounded capacity) and the DP keeps the best path per memory
+used; memory is priced too (mu_k), which recovers part of what the rounding gives away. Where an orbit has agile windows (latest
 start > start), or windows with equal starts that may follow each other, the visiting order is
 not the start order: that orbit's term drops the sequencing
 (any subset within the memory labels; still a relaxation, looser). Energy is priced (nu_k),
@@ -40,6 +40,7 @@ instance in one vmapped call, compiled once per shape.
 from __future__ import annotations
 
 import itertools
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -57,7 +58,14 @@ from ..numerics import TIME_TOL, budget_tolerance
 EPS = 1e-12  # p is capped at 1 - EPS
 PAD = 8
 EXACT_WINDOWS = 10  # a task with at most this many windows gets its exact term (2^R subsets)
-MEMORY_UNITS = 48  # memory labels per orbit: needs rounded down to 1/48 of the capacity
+MEMORY_UNITS = 48  # memory labels per orbit at least: needs rounded down to 1/48 of the capacity
+# More labels lose less to the rounding (9-40, 300 steps from the 10 s schedules: mean gap 1.08 %
+# at 48 labels, 0.84 % at 192, 0.70 % at 384) and cost in proportion, so a batch gets as many as
+# keep a sequenced step near LABEL_WORK cells (orbits x windows^2 x labels per instance: the 9-orbit
+# sets get 384, 21-120 64, 42-120 48), up to MAX_MEMORY_UNITS. An unsequenced batch keeps 48: its
+# slack is the sequencing it drops, not the rounding (15-300, 300 steps: 6.43 % at 48, 6.62 % at 384).
+MAX_MEMORY_UNITS = 384
+LABEL_WORK = 8e6
 # Steps without a lower bound before the step size halves. Measured on 9-40 (10 files, 300 steps
 # from the 10 s schedules): mean gap 1.02 % at 5, 0.97 % at 10, 0.94 % at 20, 0.98 % at 30.
 PATIENCE = 20
@@ -97,7 +105,17 @@ def dual_shape(inst: Instance) -> tuple[int, int, int, int]:
     for o in inst.orbits:
         np.add.at(per_task, o.task, 1)
     r = int(per_task.max()) if inst.num_tasks else 1
-    return _round_up(inst.num_orbits), _round_up(inst.max_windows), _round_up(inst.num_tasks), max(1, r)
+    # Orbits are not padded beyond the batch's own count: a padding orbit costs a whole DP.
+    return max(1, inst.num_orbits), _round_up(inst.max_windows), _round_up(inst.num_tasks), max(1, r)
+
+
+def memory_labels(shape: tuple[int, int, int, int], ordered: bool) -> int:
+    """The memory labels for a batch of this padded shape (see LABEL_WORK), a multiple of 16."""
+    m, w = shape[0], shape[1]
+    if not ordered:
+        return MEMORY_UNITS
+    fit = LABEL_WORK / (m * w * w)
+    return int(min(MAX_MEMORY_UNITS, max(MEMORY_UNITS, fit // 16 * 16)))
 
 
 def window_order(inst: Instance) -> list[np.ndarray]:
@@ -105,8 +123,9 @@ def window_order(inst: Instance) -> list[np.ndarray]:
     return [np.lexsort((np.arange(o.num_windows), o.start)) for o in inst.orbits]
 
 
-def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None) -> DualProblem:
-    """The instance's arrays for the dual (NumPy, float64), windows sorted by start in each orbit."""
+def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None, labels: int = MEMORY_UNITS) -> DualProblem:
+    """The instance's arrays for the dual (NumPy, float64), windows sorted by start in each orbit;
+    memory needs in `labels`-ths of each orbit's capacity, rounded down."""
     m_pad, w_pad, n_pad, r_pad = shape or dual_shape(inst)
     p = np.zeros((m_pad, w_pad))
     units, energy = np.zeros((m_pad, w_pad), np.int32), np.zeros((m_pad, w_pad))
@@ -124,9 +143,9 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None)
         memory[k, :w] = need
         if o.memory_capacity > 0:
             # floor, less a margin for the checker's budget tolerance: never more than the true share
-            units[k, :w] = np.maximum(0, np.floor(need / o.memory_capacity * MEMORY_UNITS - 1e-6))
+            units[k, :w] = np.maximum(0, np.floor(need / o.memory_capacity * labels - 1e-6))
         else:
-            units[k, :w] = np.where(need > 0, MEMORY_UNITS + 1, 0)  # no memory: only zero-need windows fit
+            units[k, :w] = np.where(need > 0, labels + 1, 0)  # no memory: only zero-need windows fit
         energy[k, :w] = o.energy_rate * o.duration[order]
         valid[k, :w] = True
         # the checker's tolerance included: a schedule it accepts may use that much more
@@ -167,19 +186,23 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None)
 
 
 def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost: chex.Array | None = None,
-                 ordered: bool = True) -> tuple[chex.Array, chex.Array, chex.Array]:
+                 ordered: bool = True, labels: int = MEMORY_UNITS) -> tuple[chex.Array, chex.Array, chex.Array]:
     """(value, [W] bool chosen, [W] int32 predecessor on the path or -1) of the best path over
-    windows in start order using at most MEMORY_UNITS memory labels; a path may be empty.
+    windows in start order using at most `labels` memory labels (static); a path may be empty.
     prize: [W] (-inf for padding), units: [W], follows: [W, W] (u -> v), cost: [W, W] taken off
     for each edge u -> v on the path (default none). best[v, c]: the best path ending at v using
     at most c labels. `ordered=False` (static) is for an orbit whose every earlier window may
     precede v at no cost (an unsequenced orbit: follows = strictly upper triangle, cost 0): the
     same values from a running max over the earlier rows, [C] work per window instead of [W, C]."""
-    w, cap = prize.shape[0], MEMORY_UNITS + 1
+    w, cap = prize.shape[0], labels + 1
     levels = jnp.arange(cap, dtype=jnp.int32)
     # Rows by the later window, so each step reads one contiguous row (v's predecessors).
     # An edge that may not be taken costs +inf (best is never +inf, so best - cost is never NaN).
-    cost_v = jnp.where(follows, 0.0 if cost is None else cost, jnp.inf).T
+    if ordered:
+        cost_v = jnp.where(follows, 0.0 if cost is None else cost, jnp.inf).T
+    else:  # every earlier window, free: no [W, W] array at all
+        cost_v = None
+        earlier = jnp.arange(w, dtype=jnp.int32)
 
     def step(best, v):
         before = levels - units[v]  # labels left for the path before v
@@ -192,7 +215,7 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost
         return best.at[v].set(jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)), None
 
     def knapsack_step(carry, v):
-        best, top = carry  # top[c]: the best path ending before v with at most c labels
+        best, top = carry
         before = levels - units[v]
         fits = before >= 0
         came = jnp.where(fits, top[jnp.maximum(before, 0)], -jnp.inf)
@@ -212,7 +235,8 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost
         # was worth anything (a path whose best before v is <= 0 starts at v)
         node, level, chosen, before = carry
         left = level - units[node]
-        came = best[:, jnp.maximum(left, 0)] - cost_v[node]
+        came = (best[:, jnp.maximum(left, 0)] - cost_v[node] if ordered
+                else jnp.where(earlier < node, best[:, jnp.maximum(left, 0)], -jnp.inf))
         u = jnp.argmax(came).astype(jnp.int32)
         u = jnp.where(came[u] > 0.0, u, jnp.int32(-1))
         return u, left, chosen.at[node].set(True), before.at[node].set(u)
@@ -251,9 +275,11 @@ def _relaxed_task(w, lam, a, slots):
     return value, jnp.zeros_like(take).at[order].set(take)
 
 
-def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array, ordered: bool = True):
+def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array, ordered: bool = True,
+               labels: int = MEMORY_UNITS):
     """(L, subgradient wrt lambda [M * W], wrt mu [M], wrt nu [M]) at these prices (one instance).
-    `ordered=False` (static): no orbit is sequenced (see longest_path)."""
+    `ordered=False` (static): no orbit is sequenced (see longest_path); `labels` (static): the
+    memory labels `problem.units` counts in."""
     m, w = problem.valid.shape
     lam_t = lam[problem.task_windows]  # [N, R]
     ex_value, ex_pick = jax.vmap(_exact_task, in_axes=(0, 0, 0, 0, None))(
@@ -268,21 +294,25 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
 
     prize = lam.reshape(m, w) - mu[:, None] * problem.memory - nu[:, None] * problem.energy
     prize = jnp.where(problem.valid, prize, -jnp.inf)
-    value, chosen, before = jax.vmap(partial(longest_path, ordered=ordered))(
-        prize, problem.units, problem.follows, nu[:, None, None] * problem.slew)
+    # (an unsequenced orbit's slew is 0: its term drops the sequencing, see dual_problem)
+    value, chosen, before = jax.vmap(partial(longest_path, ordered=ordered, labels=labels))(
+        prize, problem.units, problem.follows, nu[:, None, None] * problem.slew if ordered else None)
     orbits = jnp.sum(value + mu * problem.memory_capacity + nu * problem.energy_capacity)
 
     x = chosen.astype(prize.dtype)
     # the slew of each chosen window's step from its predecessor (0 for a path's first window)
-    step = jnp.take_along_axis(problem.slew, jnp.maximum(before, 0)[:, None, :], axis=1)[:, 0, :]  # [M, W]: slew[k, before[v], v]
-    slewed = jnp.sum(jnp.where(before >= 0, step, 0.0), axis=1)
+    if ordered:
+        step = jnp.take_along_axis(problem.slew, jnp.maximum(before, 0)[:, None, :], axis=1)[:, 0, :]  # [M, W]: slew[k, before[v], v]
+        slewed = jnp.sum(jnp.where(before >= 0, step, 0.0), axis=1)
+    else:
+        slewed = jnp.zeros_like(mu)
     g_lam = x.reshape(-1) - owned
     g_mu = problem.memory_capacity - jnp.sum(x * problem.memory, axis=1)
     g_nu = problem.energy_capacity - jnp.sum(x * problem.energy, axis=1) - slewed
     return tasks + orbits + problem.slack, g_lam, g_mu, g_nu
 
 
-def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stall, steps: int, ordered: bool):
+def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stall, steps: int, ordered: bool, labels: int):
     """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta, the
     lowest bound and the steps since it last fell (carried from chunk to chunk, so the step halves
     after PATIENCE stalled steps whatever the chunk size)."""
@@ -290,7 +320,7 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stal
     def one(problem, lam, mu, nu, target, theta, best, stall):
         def body(_, carry):
             lam, mu, nu, theta, best, stall = carry
-            value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu, ordered)
+            value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu, ordered, labels)
             improved = value < best - 1e-9 * jnp.maximum(1.0, jnp.abs(best))
             best = jnp.minimum(best, value)
             stall = jnp.where(improved, 0, stall + 1)
@@ -313,7 +343,8 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stal
 
 
 # A module global looked up at call time, so a test can wrap it (chex.assert_max_traces).
-_descend = jax.jit(_descend_steps, static_argnames=("steps", "ordered"))
+DESCEND_STATIC = ("steps", "ordered", "labels")  # _descend_steps's compile-time arguments
+_descend = jax.jit(_descend_steps, static_argnames=DESCEND_STATIC)
 
 
 @dataclass
@@ -322,6 +353,29 @@ class BoundResult:
     iterations: int
     seconds: float
     prices: list[np.ndarray]  # per orbit, [W_k] lambda per window (instance's window order), the last iterate
+    labels: int = MEMORY_UNITS  # memory labels per orbit in the DP (the batch's, memory_labels)
+
+
+def _batch(instances: Sequence[Instance]):
+    """(shape, [K] batched DualProblem, ordered, labels) of one padded batch; `ordered`: the full
+    DP is needed, some real orbit keeps its order; `labels`: memory labels (memory_labels)."""
+    shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
+    first = [dual_problem(i, shape) for i in instances]
+    ordered = any(bool(p.sequenced[: i.num_orbits].any()) for p, i in zip(first, instances))
+    labels = memory_labels(shape, ordered)
+    problems = first if labels == MEMORY_UNITS else [dual_problem(i, shape, labels) for i in instances]
+    batch = jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems)
+    return shape, batch, ordered, labels
+
+
+def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int):
+    """(lam, mu, nu, target, theta, best, stall) for a [K, M * W] start; everything float64 or
+    int32 by name, as a chunk returns them: a weakly typed input (a Python scalar) would make the
+    second chunk compile again (seconds of the bound's share on large shapes)."""
+    k = lam.shape[0]
+    return (jnp.asarray(lam, jnp.float64), jnp.zeros((k, m_pad), jnp.float64), jnp.zeros((k, m_pad), jnp.float64),
+            jnp.asarray(targets, jnp.float64), jnp.full(k, 1.0, jnp.float64), jnp.full(k, jnp.inf, jnp.float64),
+            jnp.zeros(k, jnp.int32))
 
 
 def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | None = None, iterations: int = 300,
@@ -333,33 +387,45 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
     seconds (checked between chunks; the first chunk always runs)."""
     with jax.enable_x64(True):
         t0 = time.perf_counter()
-        shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
-        problems = [dual_problem(i, shape) for i in instances]
-        batch = jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems)
-        # the full DP only where some real orbit keeps its order (padding orbits have no windows)
-        ordered = any(bool(p.sequenced[: i.num_orbits].any()) for p, i in zip(problems, instances))
-        m_pad = shape[0]
+        shape, batch, ordered, labels = _batch(instances)
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
-        lam = jnp.asarray(lam)
-        mu = jnp.zeros((len(instances), m_pad))
-        nu = jnp.zeros((len(instances), m_pad))
-        target = jnp.asarray(np.asarray(targets if targets is not None else [0.0] * len(instances), float))
-        # float64 named: a Python scalar would make them weakly typed, unlike what a chunk returns,
-        # and the second chunk would compile again (seconds of the bound's share on large shapes)
-        theta = jnp.full(len(instances), 1.0, jnp.float64)
-        best = jnp.full(len(instances), jnp.inf, jnp.float64)
-        stall = jnp.zeros(len(instances), jnp.int32)
+        targets = np.asarray(targets if targets is not None else [0.0] * len(instances), float)
+        lam, mu, nu, target, theta, best, stall = _start_state(lam, targets, shape[0])
         done = 0
         while done < iterations:
             steps = min(chunk, iterations - done)
             lam, mu, nu, theta, best, stall = jax.block_until_ready(
-                _descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, ordered=ordered))
+                _descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, ordered=ordered, labels=labels))
             done += steps
             if time_limit is not None and time.perf_counter() - t0 >= time_limit:
                 break
         seconds = (time.perf_counter() - t0) / len(instances)
         best_np, lam_np = np.asarray(best), np.asarray(lam)
-    return [BoundResult(float(best_np[r]), done, seconds, window_prices(inst, shape, lam_np[r])) for r, inst in enumerate(instances)]
+    return [BoundResult(float(best_np[r]), done, seconds, window_prices(inst, shape, lam_np[r]), labels)
+            for r, inst in enumerate(instances)]
+
+
+def compile_in_background(instances: Sequence[Instance], iterations: int, chunk: int) -> threading.Thread:
+    """Starts a daemon thread that compiles the dual step of `lagrangian_bounds(instances,
+    iterations=..., chunk=...)` (one chunk run at neutral prices), so that a bound run later in
+    this process spends its time on steps: the solve pipeline starts it before the search, whose
+    cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Join it before
+    bounding; an error here is left for the real call to meet."""
+
+    def warm() -> None:
+        try:
+            with jax.enable_x64(True):
+                shape, batch, ordered, labels = _batch(instances)
+                lam, mu, nu, target, theta, best, stall = _start_state(
+                    np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0])
+                for steps in sorted({min(chunk, iterations), iterations % chunk} - {0}):
+                    jax.block_until_ready(_descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, ordered=ordered, labels=labels))
+        except Exception:  # noqa: BLE001 - a warm-up only; the bound itself reports any error
+            pass
+
+    thread = threading.Thread(target=warm, name="jaxsat-bound-compile", daemon=True)
+    thread.start()
+    return thread
 
 
 def initial_prices(inst: Instance, shape, start: list[list[int]] | None) -> np.ndarray:

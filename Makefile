@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: solve test test-all lint bench-day bench-bound bench-exact bench-recreate bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
+.PHONY: solve test test-all lint bench-day bench-bound bench-bound-step bench-exact bench-recreate bench-plots bench-9 bench-time-limit bench-onera bench-c-bar experiment experiment-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -47,6 +47,9 @@ bench-time-limit: $(STAMP)
 ## The closed-loop day on 9-60, 21-120 and ONERA-500, 200 days each (docs/RESULTS.md "Re-planning"): up to an hour (ONERA-500); needs ../shared/eosp.
 bench-day: $(STAMP)
 	mkdir -p results/day && $(BIN)/python scripts/bench_day.py --work results/day | tee results/day/tables.md
+
+bench-bound-step: $(STAMP)
+	$(BIN)/python scripts/bench_bound_step.py --sets 9-60 --generated 21-120 15-300 $(if $(BASE),--repo $(BASE)) --repeats 3
 
 bench-onera: $(STAMP)
 	mkdir -p results && $(BIN)/python scripts/bench_onera.py --eosp ../shared/eosp --work results/onera --out results/onera.jsonl | tee results/onera.md

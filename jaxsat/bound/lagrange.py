@@ -87,9 +87,10 @@ class DualProblem:
     memory: chex.Array  # [M, W] float64, memory need (priced by mu, beside the labels)
     memory_capacity: chex.Array  # [M] float64
     energy: chex.Array  # [M, W] float64, observation energy
-    slew: chex.Array  # [M, W, W] float64, slew energy u -> v (start order; 0 on unsequenced orbits)
+    slew: chex.Array  # [M, W, W] float64, slew energy u -> v (start order; 0 on unsequenced orbits; [M, 1, 1]: no pairs)
     valid: chex.Array  # [M, W] bool
-    follows: chex.Array  # [M, W, W] bool, follows[k, u, v]: v may be observed right after u (u before v in start order)
+    follows: chex.Array  # [M, W, W] bool, follows[k, u, v]: v may be observed right after u (u before v in start
+    # order); [M, 1, 1] placeholders where no orbit of the batch is sequenced (dual_problem's pairs)
     sequenced: chex.Array  # [M] bool, the orbit's term keeps the order (no agile window)
     energy_capacity: chex.Array  # [M] float64
     slack: chex.Array  # [] float64, sum_i w_i EPS
@@ -123,16 +124,39 @@ def window_order(inst: Instance) -> list[np.ndarray]:
     return [np.lexsort((np.arange(o.num_windows), o.start)) for o in inst.orbits]
 
 
-def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None, labels: int = MEMORY_UNITS) -> DualProblem:
+def _orbit_pairs(o, order: np.ndarray) -> tuple[np.ndarray, bool]:
+    """([w, w] fits[u, v]: v may start right after u, in start order; agile: the orbit has no order
+    to keep). A feasible sequence of fixed windows never goes back in start order (durations and
+    setups >= 0), except among windows with equal starts that may follow each other (zero durations
+    and setups): such an orbit, like one with agile windows (latest start > start), has no order
+    to keep, and its term drops the sequencing (any subset in index order)."""
+    start = o.start[order] - o.origin
+    end = start + o.duration[order]
+    setup = o.setup_time[np.ix_(order, order)]
+    fits = end[:, None] + setup <= start[None, :] + TIME_TOL
+    tie = np.isclose(start[:, None], start[None, :], rtol=0.0, atol=TIME_TOL) & ~np.eye(len(order), dtype=bool)
+    return fits, bool(np.any(o.latest_start > o.start + TIME_TOL)) or bool(np.any(tie & (fits | fits.T)))
+
+
+def any_sequenced(instances: Sequence[Instance]) -> bool:
+    """Whether some orbit of `instances` keeps its order (the batch needs the full DP)."""
+    return any(not _orbit_pairs(o, order)[1] for inst in instances for o, order in zip(inst.orbits, window_order(inst)))
+
+
+def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None, labels: int = MEMORY_UNITS,
+                 pairs: bool = True) -> DualProblem:
     """The instance's arrays for the dual (NumPy, float64), windows sorted by start in each orbit;
-    memory needs in `labels`-ths of each orbit's capacity, rounded down."""
+    memory needs in `labels`-ths of each orbit's capacity, rounded down. `pairs=False`: `follows`
+    and `slew` are [M, 1, 1] placeholders, for a batch with no sequenced orbit (the knapsack
+    kernel reads neither; on ONERA-1000 the pair arrays would take 450 MB)."""
     m_pad, w_pad, n_pad, r_pad = shape or dual_shape(inst)
     p = np.zeros((m_pad, w_pad))
     units, energy = np.zeros((m_pad, w_pad), np.int32), np.zeros((m_pad, w_pad))
     memory = np.zeros((m_pad, w_pad))
     valid = np.zeros((m_pad, w_pad), bool)
-    follows = np.zeros((m_pad, w_pad, w_pad), bool)
-    slew = np.zeros((m_pad, w_pad, w_pad))
+    pair_shape = (m_pad, w_pad, w_pad) if pairs else (m_pad, 1, 1)  # the knapsack kernel reads neither
+    follows = np.zeros(pair_shape, bool)
+    slew = np.zeros(pair_shape)
     sequenced = np.ones(m_pad, bool)
     capacity = np.zeros((2, m_pad))
     slots: list[list[int]] = [[] for _ in range(n_pad)]
@@ -153,21 +177,13 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None,
                           o.energy_capacity + budget_tolerance(o.energy_capacity))
         for pos, j in enumerate(order):
             slots[int(o.task[j])].append(k * w_pad + pos)
-        start = o.start[order] - o.origin
-        end = start + o.duration[order]
-        setup = o.setup_time[np.ix_(order, order)]
-        fits = end[:, None] + setup <= start[None, :] + TIME_TOL  # [u, v]: v right after u
-        # A feasible sequence of fixed windows never goes back in start order (durations and setups
-        # >= 0), except among windows with equal starts that may follow each other (zero durations
-        # and setups): such an orbit, like one with agile windows (latest start > start), has no
-        # order to keep, and its term drops the sequencing (any subset in index order).
-        tie = np.isclose(start[:, None], start[None, :], rtol=0.0, atol=TIME_TOL) & ~np.eye(w, dtype=bool)
-        agile = bool(np.any(o.latest_start > o.start + TIME_TOL)) or bool(np.any(tie & (fits | fits.T)))
+        fits, agile = _orbit_pairs(o, order)
         sequenced[k] = not agile
-        later = np.triu(np.ones((w, w), bool), 1)
-        follows[k, :w, :w] = later if agile else later & fits
-        if not agile:
-            slew[k, :w, :w] = o.slew_energy[np.ix_(order, order)]
+        if pairs:
+            later = np.triu(np.ones((w, w), bool), 1)
+            follows[k, :w, :w] = later if agile else later & fits
+            if not agile:
+                slew[k, :w, :w] = o.slew_energy[np.ix_(order, order)]
     task_windows = np.zeros((n_pad, r_pad), np.int32)
     task_slots = np.zeros((n_pad, r_pad), bool)
     for i, flat in enumerate(slots):
@@ -358,14 +374,12 @@ class BoundResult:
 
 def _batch(instances: Sequence[Instance]):
     """(shape, [K] batched DualProblem, ordered, labels) of one padded batch; `ordered`: the full
-    DP is needed, some real orbit keeps its order; `labels`: memory labels (memory_labels)."""
+    DP is needed, some orbit keeps its order; `labels`: memory labels (memory_labels)."""
     shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
-    first = [dual_problem(i, shape) for i in instances]
-    ordered = any(bool(p.sequenced[: i.num_orbits].any()) for p, i in zip(first, instances))
+    ordered = any_sequenced(instances)
     labels = memory_labels(shape, ordered)
-    problems = first if labels == MEMORY_UNITS else [dual_problem(i, shape, labels) for i in instances]
-    batch = jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems)
-    return shape, batch, ordered, labels
+    problems = [dual_problem(i, shape, labels, pairs=ordered) for i in instances]
+    return shape, jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems), ordered, labels
 
 
 def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int):

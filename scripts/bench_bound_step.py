@@ -1,0 +1,66 @@
+"""Milliseconds per dual step of the Lagrangian bound, per set shape: the median over repeats of
+(time of 110 steps - time of 10 steps) / 100 for one batch of the set's files, after a warm-up
+(compile excluded). Uses only `lagrangian_bounds`, so the same script times an older checkout
+(`--repo DIR`, e.g. a git worktree) beside this one, in the same run.
+
+    .venv/bin/python scripts/bench_bound_step.py --sets 9-60 --generated 21-120 15-300 --repeats 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def files_of(name: str, work: Path) -> list[Path]:
+    shipped = sorted((ROOT / "data" / "sets" / name).glob("*.json"))
+    if shipped:
+        return shipped
+    folder = work / name
+    if not any(folder.glob("*.json")):
+        subprocess.run([sys.executable, "-m", "jaxsat", "generate", "--set", name, "--count", "3", "--seed", "0",
+                        "--out", str(folder)], check=True, cwd=ROOT, capture_output=True)
+    return sorted(folder.glob("*.json"))
+
+
+def time_steps(repo: Path, files: list[Path], repeats: int) -> float:
+    """ms per step, measured in a fresh process importing jaxsat from `repo`."""
+    code = f"""
+import sys, time, statistics
+sys.path.insert(0, {str(repo)!r})
+from jaxsat.instance import load_instance
+from jaxsat.bound import lagrangian_bounds
+insts = [load_instance(f) for f in {[str(f) for f in files]!r}]
+def run(n):
+    t = time.perf_counter(); lagrangian_bounds(insts, iterations=n, chunk=10); return time.perf_counter() - t
+run(10); run(110)
+print(statistics.median(1000 * (run(110) - run(10)) / 100 for _ in range({repeats})))
+"""
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=repo)
+    return float(out.stdout.split()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sets", nargs="*", default=["9-60"], help="folders of data/sets")
+    ap.add_argument("--generated", nargs="*", default=["21-120", "15-300"], help="set shapes to generate (3, seed 0)")
+    ap.add_argument("--repo", type=Path, help="another checkout to time beside this one (the baseline)")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--work", type=Path, default=ROOT / "results" / "bound-step")
+    a = ap.parse_args()
+    for name in [*a.sets, *a.generated]:
+        files = files_of(name, a.work)
+        row = {"set": name, "instances": len(files), "ms_per_step": time_steps(ROOT, files, a.repeats)}
+        if a.repo:
+            row["baseline_ms_per_step"] = time_steps(a.repo.resolve(), files, a.repeats)
+            row["speedup"] = row["baseline_ms_per_step"] / row["ms_per_step"]
+        print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -136,6 +136,21 @@ def test_unsequenced_orbit_dp_equals_plain_enumeration():
                 assert units[b][picked].sum() <= MEMORY_UNITS
 
 
+def test_memory_labels_follow_the_batch_size():
+    """More labels where the sequenced DP is small (the rounding is the 9-orbit bound's slack),
+    the floor of 48 where it is large or the batch is unsequenced; always a multiple of 16."""
+    from jaxsat.bound.lagrange import MAX_MEMORY_UNITS, memory_labels
+
+    small, mid, large = (9, 40, 64, 9), (21, 72, 120, 16), (42, 72, 120, 29)
+    assert memory_labels(small, True) == MAX_MEMORY_UNITS
+    assert MEMORY_UNITS < memory_labels(mid, True) < MAX_MEMORY_UNITS
+    assert memory_labels(large, True) == MEMORY_UNITS == memory_labels(small, False)
+    for m in range(1, 50, 7):
+        for w in (8, 32, 72, 240, 680):
+            labels = memory_labels((m, w, 8, 1), True)
+            assert labels % 16 == 0 and MEMORY_UNITS <= labels <= MAX_MEMORY_UNITS
+
+
 def test_dual_problem_orders_windows_and_keeps_every_feasible_pair(hand_instance):
     d = dual_problem(hand_instance)
     follows = np.asarray(d.follows)

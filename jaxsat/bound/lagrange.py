@@ -66,9 +66,15 @@ MEMORY_UNITS = 48  # memory labels per orbit at least: needs rounded down to 1/4
 # slack is the sequencing it drops, not the rounding (15-300, 300 steps: 6.43 % at 48, 6.62 % at 384).
 MAX_MEMORY_UNITS = 384
 LABEL_WORK = 8e6
-# Steps without a lower bound before the step size halves. Measured on 9-40 (10 files, 300 steps
-# from the 10 s schedules): mean gap 1.02 % at 5, 0.97 % at 10, 0.94 % at 20, 0.98 % at 30.
-PATIENCE = 20
+# Steps without a lower bound (by more than MIN_GAIN of it) before the step size halves. Without
+# MIN_GAIN a step too large for a big instance kept finding tiny improvements and never halved
+# (ONERA-1000, 300 steps from its 30 s schedule: 20.8 % gap). Measured from the 10 s / 30 s
+# schedules, mean gap at 100 / 300 steps, (PATIENCE, MIN_GAIN) = (20, 0) -> (10, 1e-4):
+# 9-40 0.88 / 0.55 % -> 0.75 / 0.58 %; 21-120 1.15 / 0.36 -> 1.15 / 0.28; 15-300 9.62 / 6.34 ->
+# 6.53 / 6.34; ONERA-500 10.30 / 6.39 -> 10.30 / 6.39; ONERA-1000 21.38 / 20.77 -> 16.34 / 14.16.
+# (20, 1e-3): faster still at 100 steps, worse at 300 on 21-120 (0.60 %).
+PATIENCE = 10
+MIN_GAIN = 1e-4
 
 
 @chex.dataclass(frozen=True)
@@ -218,7 +224,6 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost
         cost_v = jnp.where(follows, 0.0 if cost is None else cost, jnp.inf).T
     else:  # every earlier window, free: no [W, W] array at all
         cost_v = None
-        earlier = jnp.arange(w, dtype=jnp.int32)
 
     def step(best, v):
         before = levels - units[v]  # labels left for the path before v
@@ -231,18 +236,26 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost
         return best.at[v].set(jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)), None
 
     def knapsack_step(carry, v):
-        best, top = carry
+        # top[c]: the best path ending before v with at most c labels, ending at window top_at[c];
+        # pred[v, c]: the window before v on best[v, c]'s path (-1: v starts it). The [C] pointers
+        # make the read-back a pointer chase; the [W] search per window it replaces was most of an
+        # ONERA-1000 step (680 windows per orbit).
+        best, pred, top, top_at = carry
         before = levels - units[v]
         fits = before >= 0
-        came = jnp.where(fits, top[jnp.maximum(before, 0)], -jnp.inf)
+        at = jnp.maximum(before, 0)
+        came = jnp.where(fits, top[at], -jnp.inf)
         value = jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)
-        return (best.at[v].set(value), jnp.maximum(top, value)), None
+        pred = pred.at[v].set(jnp.where(fits & (came > 0.0), top_at[at], jnp.int32(-1)))
+        better = value > top
+        return (best.at[v].set(value), pred, jnp.where(better, value, top), jnp.where(better, v, top_at)), None
 
     empty = jnp.full((w, cap), -jnp.inf, prize.dtype)
     if ordered:
         best, _ = jax.lax.scan(step, empty, jnp.arange(w, dtype=jnp.int32))
     else:
-        (best, _), _ = jax.lax.scan(knapsack_step, (empty, jnp.full(cap, -jnp.inf, prize.dtype)), jnp.arange(w, dtype=jnp.int32))
+        start = (empty, jnp.full((w, cap), -1, jnp.int32), jnp.full(cap, -jnp.inf, prize.dtype), jnp.full(cap, -1, jnp.int32))
+        (best, pred, _, _), _ = jax.lax.scan(knapsack_step, start, jnp.arange(w, dtype=jnp.int32))
     end = jnp.argmax(best[:, -1]).astype(jnp.int32)  # at most every label: the last column
     value = jnp.maximum(best[end, -1], 0.0)
 
@@ -251,10 +264,12 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost
         # was worth anything (a path whose best before v is <= 0 starts at v)
         node, level, chosen, before = carry
         left = level - units[node]
-        came = (best[:, jnp.maximum(left, 0)] - cost_v[node] if ordered
-                else jnp.where(earlier < node, best[:, jnp.maximum(left, 0)], -jnp.inf))
-        u = jnp.argmax(came).astype(jnp.int32)
-        u = jnp.where(came[u] > 0.0, u, jnp.int32(-1))
+        if ordered:
+            came = best[:, jnp.maximum(left, 0)] - cost_v[node]
+            u = jnp.argmax(came).astype(jnp.int32)
+            u = jnp.where(came[u] > 0.0, u, jnp.int32(-1))
+        else:
+            u = pred[node, level]
         return u, left, chosen.at[node].set(True), before.at[node].set(u)
 
     first = (jnp.where(best[end, -1] > 0.0, end, jnp.int32(-1)), jnp.int32(cap - 1), jnp.zeros(w, bool),
@@ -337,7 +352,7 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stal
         def body(_, carry):
             lam, mu, nu, theta, best, stall = carry
             value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu, ordered, labels)
-            improved = value < best - 1e-9 * jnp.maximum(1.0, jnp.abs(best))
+            improved = value < best - max(MIN_GAIN, 1e-9) * jnp.maximum(1.0, jnp.abs(best))
             best = jnp.minimum(best, value)
             stall = jnp.where(improved, 0, stall + 1)
             theta = jnp.where(stall >= PATIENCE, theta / 2, theta)

@@ -32,7 +32,7 @@ checker's tolerance (numerics.py).
 
 The prices start at the windows' marginal values in a given schedule (w_i p_v times the chance
 that the task's other observations fail) and are lowered by projected subgradient steps (Polyak's
-step toward a known schedule's value, halved when the bound stalls for PATIENCE steps); every iterate is a valid
+step toward a known schedule's value, halved when the bound has not fallen by MIN_GAIN of itself for PATIENCE steps); every iterate is a valid
 bound, and the lowest is kept. The dual step is JAX in float64: every orbit and task of every
 instance in one vmapped call, compiled once per shape.
 """

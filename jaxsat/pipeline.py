@@ -63,9 +63,8 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     warm = _warm_start(instances, settings, search_limit)
     if settings.gap_limit is None:
         results = _search(instances, settings, search_limit, progress, warm, shape=shape, hints=hints)
-        if compiling is not None:
-            compiling.join()
-        return _with_bounds(results, settings, reserve) if settings.bound_iterations > 0 else results
+        prepared = compiling() if compiling is not None else None
+        return _with_bounds(results, settings, reserve, prepared) if settings.bound_iterations > 0 else results
     starts = warm.windows if settings.warm_start == "greedy" else [[[] for _ in inst.orbits] for inst in instances]
     early = _bounds(instances, starts, [expected_value(inst, w) for inst, w in zip(instances, starts)], settings, reserve)
     targets = [(1.0 - settings.gap_limit / 100.0) * b.bound for b in early]
@@ -173,18 +172,19 @@ def _improve(instances, starts, settings: Settings, devices: int, time_limit: fl
                         progress=progress, targets=targets)
 
 
-def _with_bounds(results: list[SolveResult], settings: Settings, time_limit: float | None) -> list[SolveResult]:
+def _with_bounds(results: list[SolveResult], settings: Settings, time_limit: float | None, prepared=None) -> list[SolveResult]:
     """Each result with the Lagrangian upper bound of its instance, started from the final
     schedules' marginal values and aimed at their values; `time_limit` caps its seconds."""
     windows = [[[o["window"] for o in seq] for seq in r.document["orbits"]] for r in results]
-    bounds = _bounds([r.instance for r in results], windows, [r.report.value for r in results], settings, time_limit)
+    bounds = _bounds([r.instance for r in results], windows, [r.report.value for r in results], settings, time_limit, prepared)
     return _attach_bounds(results, bounds, settings)
 
 
-def _bounds(instances, starts, values, settings: Settings, time_limit: float | None):
-    """The Lagrangian bounds of `instances`, all in one batched call, from `starts` (window sequences)."""
+def _bounds(instances, starts, values, settings: Settings, time_limit: float | None, prepared=None):
+    """The Lagrangian bounds of `instances`, all in one batched call, from `starts` (window
+    sequences); `prepared`: their batch, built beside the search (compile_in_background)."""
     return lagrangian_bounds(instances, values, settings.bound_iterations, chunk=BOUND_CHUNK[time_limit is not None],
-                             time_limit=time_limit, starts=starts)
+                             time_limit=time_limit, starts=starts, prepared=prepared)
 
 
 def _attach_bounds(results: list[SolveResult], bounds, settings: Settings) -> list[SolveResult]:

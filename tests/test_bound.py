@@ -62,7 +62,8 @@ def test_dual_step_compiles_once_across_chunks(tiny_pairs, monkeypatch):
 
 def test_background_compile_is_the_one_the_bound_uses(tiny_pairs, monkeypatch):
     """The pipeline compiles the dual step beside the search (compile_in_background); the bound
-    that follows, with another start, runs on that executable: one trace in all."""
+    that follows, with another start, runs on that executable (one trace in all) and on the batch
+    the thread built, with the bounds the bound builds for itself."""
     from jaxsat.bound import lagrange
 
     chex.clear_trace_counter()
@@ -70,10 +71,13 @@ def test_background_compile_is_the_one_the_bound_uses(tiny_pairs, monkeypatch):
     monkeypatch.setattr(lagrange, "_descend", traced)
     insts, optima = tiny_pairs
     batch = insts[0:10:2]  # agile windows: the knapsack kernel
-    lagrange.compile_in_background(batch, iterations=20, chunk=10).join()
-    assert traced._cache_size() == 1
-    results = lagrange.lagrangian_bounds(batch, [0.5 * v for v in optima[0:10:2]], iterations=20, chunk=10)
+    prepared = lagrange.compile_in_background(batch, iterations=20, chunk=10)()
+    assert prepared is not None and traced._cache_size() == 1
+    targets = [0.5 * v for v in optima[0:10:2]]
+    results = lagrange.lagrangian_bounds(batch, targets, iterations=20, chunk=10, prepared=prepared)
     assert traced._cache_size() == 1 and all(r.bound >= v - 1e-9 for r, v in zip(results, optima[0:10:2]))
+    own = lagrange.lagrangian_bounds(batch, targets, iterations=20, chunk=10)
+    assert [r.bound for r in own] == [r.bound for r in results]
 
 
 def _plain_longest_path(prize, units, follows, cost):

@@ -42,7 +42,7 @@ from __future__ import annotations
 import itertools
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 
@@ -408,15 +408,16 @@ def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int):
 
 
 def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | None = None, iterations: int = 300,
-                      chunk: int = 50, time_limit: float | None = None, starts: Sequence[list[list[int]]] | None = None
-                      ) -> list[BoundResult]:
+                      chunk: int = 50, time_limit: float | None = None, starts: Sequence[list[list[int]]] | None = None,
+                      prepared: tuple | None = None) -> list[BoundResult]:
     """Upper bounds for `instances` (all in one padded batch). `targets`: a known schedule's value
     per instance (Polyak's step aims at it; default 0). `starts`: schedules whose marginal values
     w_i e^{-y_i} start the prices (default: w_i / 2). Stops after `iterations` steps or `time_limit`
-    seconds (checked between chunks; the first chunk always runs)."""
+    seconds (checked between chunks; the first chunk always runs). `prepared`: these instances'
+    batch as compile_in_background built it (else it is built here)."""
     with jax.enable_x64(True):
         t0 = time.perf_counter()
-        shape, batch, ordered, labels = _batch(instances)
+        shape, batch, ordered, labels = prepared or _batch(instances)
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
         targets = np.asarray(targets if targets is not None else [0.0] * len(instances), float)
         lam, mu, nu, target, theta, best, stall = _start_state(lam, targets, shape[0])
@@ -434,27 +435,36 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
             for r, inst in enumerate(instances)]
 
 
-def compile_in_background(instances: Sequence[Instance], iterations: int, chunk: int) -> threading.Thread:
-    """Starts a daemon thread that compiles the dual step of `lagrangian_bounds(instances,
-    iterations=..., chunk=...)` (one chunk run at neutral prices), so that a bound run later in
-    this process spends its time on steps: the solve pipeline starts it before the search, whose
-    cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Join it before
-    bounding; an error here is left for the real call to meet."""
+def compile_in_background(instances: Sequence[Instance], iterations: int, chunk: int) -> Callable[[], tuple | None]:
+    """Builds the batch of `lagrangian_bounds(instances, iterations=..., chunk=...)` and compiles
+    its dual step (one chunk run at neutral prices) in a daemon thread, so that a bound run later
+    in this process spends its time on steps: the solve pipeline starts it before the search,
+    whose cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Returns a
+    function that waits for the thread and gives the batch for `lagrangian_bounds(prepared=...)`
+    (None if the warm-up failed: an error is left for the real call to meet)."""
+    built: list[tuple] = []
 
     def warm() -> None:
         try:
             with jax.enable_x64(True):
-                shape, batch, ordered, labels = _batch(instances)
+                prepared = _batch(instances)
+                shape, batch, ordered, labels = prepared
                 lam, mu, nu, target, theta, best, stall = _start_state(
                     np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0])
                 for steps in sorted({min(chunk, iterations), iterations % chunk} - {0}):
                     jax.block_until_ready(_descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, ordered=ordered, labels=labels))
+                built.append(prepared)
         except Exception:  # noqa: BLE001 - a warm-up only; the bound itself reports any error
             pass
 
     thread = threading.Thread(target=warm, name="jaxsat-bound-compile", daemon=True)
     thread.start()
-    return thread
+
+    def ready() -> tuple | None:
+        thread.join()
+        return built[0] if built else None
+
+    return ready
 
 
 def initial_prices(inst: Instance, shape, start: list[list[int]] | None) -> np.ndarray:

@@ -47,28 +47,34 @@ def test_bound_never_rises_with_more_iterations(tiny_pairs):
     assert np.all(runs[2] >= optima[:40] - 1e-9) and np.sum(runs[2] < runs[0] - 1e-9) > 20  # and it does fall
 
 
-def test_dual_step_compiles_once_across_chunks(tiny_pairs, monkeypatch):
-    """A timed bound runs in chunks: every chunk after the first reuses its executable (the first
-    chunk's inputs once were weakly typed, and the second chunk compiled again)."""
+@pytest.fixture
+def traced_descend(monkeypatch):
+    """The bound's dual step, allowed one trace (chex.assert_max_traces), in place of lagrange._descend."""
     from jaxsat.bound import lagrange
 
     chex.clear_trace_counter()
     traced = jax.jit(chex.assert_max_traces(lagrange._descend_steps, n=1), static_argnames=lagrange.DESCEND_STATIC)
     monkeypatch.setattr(lagrange, "_descend", traced)
+    return traced
+
+
+def test_dual_step_compiles_once_across_chunks(tiny_pairs, traced_descend):
+    """A timed bound runs in chunks: every chunk after the first reuses its executable (the first
+    chunk's inputs once were weakly typed, and the second chunk compiled again)."""
+    from jaxsat.bound import lagrange
+
     insts, _ = tiny_pairs
     results = lagrange.lagrangian_bounds(insts[1:8:2], iterations=30, chunk=10)  # fixed windows: the ordered DP
     assert all(r.iterations == 30 for r in results)
 
 
-def test_background_compile_is_the_one_the_bound_uses(tiny_pairs, monkeypatch):
+def test_background_compile_is_the_one_the_bound_uses(tiny_pairs, traced_descend):
     """The pipeline compiles the dual step beside the search (compile_in_background); the bound
     that follows, with another start, runs on that executable (one trace in all) and on the batch
     the thread built, with the bounds the bound builds for itself."""
     from jaxsat.bound import lagrange
 
-    chex.clear_trace_counter()
-    traced = jax.jit(chex.assert_max_traces(lagrange._descend_steps, n=1), static_argnames=lagrange.DESCEND_STATIC)
-    monkeypatch.setattr(lagrange, "_descend", traced)
+    traced = traced_descend
     insts, optima = tiny_pairs
     batch = insts[0:10:2]  # agile windows: the knapsack kernel
     prepared = lagrange.compile_in_background(batch, iterations=20, chunk=10)()

@@ -192,7 +192,8 @@ def _attach_bounds(results: list[SolveResult], bounds, settings: Settings) -> li
     out = []
     for r, b in zip(results, bounds):
         gap = 1.0 - r.report.value / b.bound if b.bound > 0 else 0.0
-        block = {"method": "lagrange", "value": b.bound, "gap": gap, "iterations": b.iterations, "memory_labels": b.labels}
+        block = {"method": "lagrange", "value": b.bound, "gap": gap, "iterations": b.iterations, "memory_labels": b.labels,
+                 "orbit_term": b.orbit_term, "grid_step": b.grid_step}
         if settings.gap_limit is not None:  # the bound came first, from the warm start; was the limit met?
             block.update(gap_limit=settings.gap_limit / 100.0, within_gap_limit=bool(gap <= settings.gap_limit / 100.0))
         # The limit the user gave (the search's own share stays in search_time_limit).

@@ -86,6 +86,46 @@ def test_background_compile_is_the_one_the_bound_uses(tiny_pairs, traced_descend
     assert [r.bound for r in own] == [r.bound for r in results]
 
 
+def test_timed_term_bounds_agile_instances_tighter_than_the_knapsack(tiny_pairs, monkeypatch):
+    """A batch without a sequenced orbit takes the timed term (time-indexed paths, setups kept):
+    never below the brute-force optimum, and closer to it than the unsequenced knapsack term
+    (grid_step None) from the same start."""
+    from jaxsat.bound import lagrange
+
+    insts, optima = tiny_pairs
+    pick = [r for r in range(0, len(insts), 2) if not lagrange.any_sequenced([insts[r]])]
+    batch, opt = [insts[r] for r in pick], optima[pick]
+    assert len(batch) >= 40 and lagrange._batch(batch)[2] == "timed"
+    timed = np.array([r.bound for r in lagrangian_bounds(batch, iterations=150)])
+    assert np.all(timed >= opt - 1e-9), np.flatnonzero(timed < opt - 1e-9)
+    monkeypatch.setattr(lagrange, "grid_step", lambda _: None)
+    assert lagrange._batch(batch)[2] == "knapsack"
+    knapsack = np.array([r.bound for r in lagrangian_bounds(batch, iterations=150)])
+    live = opt > 0
+    gap_t, gap_k = (timed - opt)[live] / opt[live], (knapsack - opt)[live] / opt[live]
+    assert np.mean(gap_t) < 0.9 * np.mean(gap_k), (np.mean(gap_t), np.mean(gap_k))
+
+
+def test_timed_bound_under_a_limit_warms_up_on_the_knapsack_and_compiles_once(tiny_pairs, monkeypatch):
+    """Under a time limit an agile batch takes knapsack steps first, then timed ones from their
+    prices: the background compile builds both executables, the bound runs on them (no new trace),
+    and reports the term of its last steps."""
+    from jaxsat.bound import lagrange
+
+    chex.clear_trace_counter()
+    traced = jax.jit(chex.assert_max_traces(lagrange._descend_steps, n=2), static_argnames=lagrange.DESCEND_STATIC)
+    monkeypatch.setattr(lagrange, "_descend", traced)
+    insts, optima = tiny_pairs
+    pick = [r for r in range(0, len(insts), 2) if not lagrange.any_sequenced([insts[r]])][:6]
+    batch = [insts[r] for r in pick]
+    prepared = lagrange.compile_in_background(batch, iterations=120, chunk=10)()
+    assert prepared is not None and traced._cache_size() == 2
+    results = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=1e9, prepared=prepared)
+    assert traced._cache_size() == 2
+    assert all(r.iterations == 120 and r.orbit_term == "timed" and r.grid_step == 0.25 for r in results)
+    assert all(r.bound >= v - 1e-9 for r, v in zip(results, optima[pick]))
+
+
 def _plain_longest_path(prize, units, follows, cost):
     """Every path in start order (subsets, each consecutive pair an edge) within the labels, each
     edge's cost taken off."""

@@ -22,8 +22,12 @@ of L-ths of the orbit's capacity (L labels, 48 to 384 by the batch's size: memor
 feasible schedule stays within the rounded capacity) and the DP keeps the best path per memory
 used; memory is priced too (mu_k), which recovers part of what the rounding gives away. Where an orbit has agile windows (latest
 start > start), or windows with equal starts that may follow each other, the visiting order is
-not the start order: that orbit's term drops the sequencing
-(any subset within the memory labels; still a relaxation, looser). Energy is priced (nu_k),
+not the start order. In a batch with a sequenced orbit such an orbit's term drops the sequencing
+(any subset within the memory labels; still a relaxation, looser). A batch without one takes,
+per orbit, the lower of that knapsack and time-indexed paths (timed.py: states are windows at
+grid points of `grid_step` seconds, the setups kept, memory priced only, no 2-cycles), where the
+grid fits GRID_WORK (15-300: 6.35 -> 3.30 % at 300 steps); else the knapsack alone (ONERA's 190 s
+windows). Energy is priced (nu_k),
 observation and slew energy alike: on a sequenced orbit the DP's edge u -> v costs nu_k rho_uv, the
 slew of that very step; an unsequenced orbit drops the slew (slew >= 0, so every feasible schedule
 meets the weaker budget). p = 1 is
@@ -54,6 +58,7 @@ import numpy as np
 from ..check import failure_product
 from ..instance import Instance
 from ..numerics import TIME_TOL, budget_tolerance
+from .timed import GRID_STEPS, GRID_WORK, OrbitGrid, empty_grid, grid_sizes, grid_work, min_gap, orbit_grid, pad_grids, timed_path
 
 EPS = 1e-12  # p is capped at 1 - EPS
 PAD = 8
@@ -75,6 +80,13 @@ LABEL_WORK = 8e6
 # (20, 1e-3): faster still at 100 steps, worse at 300 on 21-120 (0.60 %).
 PATIENCE = 10
 MIN_GAIN = 1e-4
+# A timed step costs much more than a knapsack step (15-300, 3 instances: ~220 ms against ~12 ms),
+# so an agile batch first takes up to WARM_STEPS knapsack steps (at most WARM_SHARE of a time
+# limit; the knapsack term converges there) and the timed steps go on from their prices, checking
+# the clock every TIMED_CHUNK-th of a chunk. Every iterate of either is a valid bound.
+WARM_STEPS = 100
+WARM_SHARE = 0.5
+TIMED_CHUNK = 5
 
 
 @chex.dataclass(frozen=True)
@@ -98,6 +110,7 @@ class DualProblem:
     follows: chex.Array  # [M, W, W] bool, follows[k, u, v]: v may be observed right after u (u before v in start
     # order); [M, 1, 1] placeholders where no orbit of the batch is sequenced (dual_problem's pairs)
     sequenced: chex.Array  # [M] bool, the orbit's term keeps the order (no agile window)
+    grid: OrbitGrid  # [M, ...] the orbits' time grids (the timed kernel's; placeholders otherwise)
     energy_capacity: chex.Array  # [M] float64
     slack: chex.Array  # [] float64, sum_i w_i EPS
 
@@ -150,11 +163,12 @@ def any_sequenced(instances: Sequence[Instance]) -> bool:
 
 
 def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None, labels: int = MEMORY_UNITS,
-                 pairs: bool = True) -> DualProblem:
+                 pairs: bool = True, grids: list[OrbitGrid] | None = None, grid_pad: tuple[int, ...] = (1, 1, 1, 1, 1)) -> DualProblem:
     """The instance's arrays for the dual (NumPy, float64), windows sorted by start in each orbit;
     memory needs in `labels`-ths of each orbit's capacity, rounded down. `pairs=False`: `follows`
     and `slew` are [M, 1, 1] placeholders, for a batch with no sequenced orbit (the knapsack
-    kernel reads neither; on ONERA-1000 the pair arrays would take 450 MB)."""
+    kernel reads neither; on ONERA-1000 the pair arrays would take 450 MB). `grids`: the orbits'
+    time grids (orbit_grids), padded to at least `grid_pad` (K, NB, A, S, B: grid_sizes); None: placeholders."""
     m_pad, w_pad, n_pad, r_pad = shape or dual_shape(inst)
     p = np.zeros((m_pad, w_pad))
     units, energy = np.zeros((m_pad, w_pad), np.int32), np.zeros((m_pad, w_pad))
@@ -200,10 +214,12 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None,
     subsets = np.array(list(itertools.product((0.0, 1.0), repeat=e)))
     profit = np.zeros(n_pad)
     profit[: inst.num_tasks] = inst.profit
+    grids = list(grids) if grids is not None else [empty_grid(w_pad)] * inst.num_orbits
+    grid = pad_grids(grids + [empty_grid(w_pad)] * (m_pad - len(grids)), *grid_pad)
     flat_p = p.reshape(-1)
     return DualProblem(profit=profit, task_windows=task_windows, task_slots=task_slots, exact=exact, subsets=subsets,
                        a=-np.log1p(-flat_p), log_miss=np.log1p(-flat_p), units=units, memory=memory, energy=energy,
-                       slew=slew, valid=valid, follows=follows, sequenced=sequenced, memory_capacity=capacity[0], energy_capacity=capacity[1],
+                       slew=slew, valid=valid, follows=follows, sequenced=sequenced, grid=grid, memory_capacity=capacity[0], energy_capacity=capacity[1],
                        slack=np.float64(float(inst.profit.sum()) * EPS))
 
 
@@ -306,11 +322,13 @@ def _relaxed_task(w, lam, a, slots):
     return value, jnp.zeros_like(take).at[order].set(take)
 
 
-def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array, ordered: bool = True,
+def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array, kernel: str = "ordered",
                labels: int = MEMORY_UNITS):
     """(L, subgradient wrt lambda [M * W], wrt mu [M], wrt nu [M]) at these prices (one instance).
-    `ordered=False` (static): no orbit is sequenced (see longest_path); `labels` (static): the
-    memory labels `problem.units` counts in."""
+    `kernel` (static) is the orbit term: "ordered" the start-order DP (some orbit is sequenced),
+    "knapsack" the unsequenced one (longest_path ordered=False), "timed" time-indexed paths
+    (timed.py, agile orbits on a grid); `labels` (static): the memory labels `problem.units`
+    counts in (not the timed kernel's: it prices memory only)."""
     m, w = problem.valid.shape
     lam_t = lam[problem.task_windows]  # [N, R]
     ex_value, ex_pick = jax.vmap(_exact_task, in_axes=(0, 0, 0, 0, None))(
@@ -325,25 +343,37 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
 
     prize = lam.reshape(m, w) - mu[:, None] * problem.memory - nu[:, None] * problem.energy
     prize = jnp.where(problem.valid, prize, -jnp.inf)
-    # (an unsequenced orbit's slew is 0: its term drops the sequencing, see dual_problem)
-    value, chosen, before = jax.vmap(partial(longest_path, ordered=ordered, labels=labels))(
-        prize, problem.units, problem.follows, nu[:, None, None] * problem.slew if ordered else None)
+    if kernel == "timed":
+        value, x, slewed = jax.vmap(timed_path)(prize, problem.grid, nu)  # x: visits per window
+        # The timed term prices memory only; where memory binds hard (tiny instances: 23 % above
+        # the optimum against the knapsack's 4 %) the knapsack's labels bound the orbit lower.
+        # Both bound the same orbit at these prices, so each orbit takes the lower (and its path).
+        sack, chosen, _ = jax.vmap(partial(longest_path, ordered=False, labels=labels))(prize, problem.units, problem.follows, None)
+        lower = sack < value
+        value = jnp.where(lower, sack, value)
+        x = jnp.where(lower[:, None], chosen.astype(prize.dtype), x)
+        slewed = jnp.where(lower, 0.0, slewed)
+    else:
+        # (an unsequenced orbit's slew is 0: its term drops the sequencing, see dual_problem)
+        ordered = kernel == "ordered"
+        value, chosen, before = jax.vmap(partial(longest_path, ordered=ordered, labels=labels))(
+            prize, problem.units, problem.follows, nu[:, None, None] * problem.slew if ordered else None)
+        x = chosen.astype(prize.dtype)
+        # the slew of each chosen window's step from its predecessor (0 for a path's first window)
+        if ordered:
+            step = jnp.take_along_axis(problem.slew, jnp.maximum(before, 0)[:, None, :], axis=1)[:, 0, :]  # [M, W]: slew[k, before[v], v]
+            slewed = jnp.sum(jnp.where(before >= 0, step, 0.0), axis=1)
+        else:
+            slewed = jnp.zeros_like(mu)
     orbits = jnp.sum(value + mu * problem.memory_capacity + nu * problem.energy_capacity)
 
-    x = chosen.astype(prize.dtype)
-    # the slew of each chosen window's step from its predecessor (0 for a path's first window)
-    if ordered:
-        step = jnp.take_along_axis(problem.slew, jnp.maximum(before, 0)[:, None, :], axis=1)[:, 0, :]  # [M, W]: slew[k, before[v], v]
-        slewed = jnp.sum(jnp.where(before >= 0, step, 0.0), axis=1)
-    else:
-        slewed = jnp.zeros_like(mu)
     g_lam = x.reshape(-1) - owned
     g_mu = problem.memory_capacity - jnp.sum(x * problem.memory, axis=1)
     g_nu = problem.energy_capacity - jnp.sum(x * problem.energy, axis=1) - slewed
     return tasks + orbits + problem.slack, g_lam, g_mu, g_nu
 
 
-def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stall, steps: int, ordered: bool, labels: int):
+def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stall, steps: int, kernel: str, labels: int):
     """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta, the
     lowest bound and the steps since it last fell (carried from chunk to chunk, so the step halves
     after PATIENCE stalled steps whatever the chunk size)."""
@@ -351,7 +381,7 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stal
     def one(problem, lam, mu, nu, target, theta, best, stall):
         def body(_, carry):
             lam, mu, nu, theta, best, stall = carry
-            value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu, ordered, labels)
+            value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu, kernel, labels)
             improved = value < best - max(MIN_GAIN, 1e-9) * jnp.maximum(1.0, jnp.abs(best))
             best = jnp.minimum(best, value)
             stall = jnp.where(improved, 0, stall + 1)
@@ -374,7 +404,7 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stal
 
 
 # A module global looked up at call time, so a test can wrap it (chex.assert_max_traces).
-DESCEND_STATIC = ("steps", "ordered", "labels")  # _descend_steps's compile-time arguments
+DESCEND_STATIC = ("steps", "kernel", "labels")  # _descend_steps's compile-time arguments
 _descend = jax.jit(_descend_steps, static_argnames=DESCEND_STATIC)
 
 
@@ -385,16 +415,67 @@ class BoundResult:
     seconds: float
     prices: list[np.ndarray]  # per orbit, [W_k] lambda per window (instance's window order), the last iterate
     labels: int = MEMORY_UNITS  # memory labels per orbit in the DP (the batch's, memory_labels)
+    orbit_term: str = "ordered"  # the orbit DP of the batch's last steps (dual_value's kernel)
+    grid_step: float | None = None  # seconds per grid point of the timed term
+
+
+def _overlap_work(o, step: float) -> float:
+    """Sum over windows of (states on a `step` grid) x (windows whose start range meets its) / 2."""
+    if o.num_windows == 0:
+        return 0.0
+    first, last = np.sort(o.start), np.sort(o.latest_start)
+    meets = np.searchsorted(first, o.latest_start, side="right") - np.searchsorted(last, o.start, side="left")
+    return float(np.sum(((o.latest_start - o.start) / step + 1) * meets) / 2)
+
+
+def grid_step(instances: Sequence[Instance]) -> tuple[float, int] | None:
+    """(step, block) of the finest of GRID_STEPS whose time grids stay within GRID_WORK on every
+    instance, swept in blocks of the batch's smallest gap; None where some observation plus setup
+    is shorter than a step or every grid is too large."""
+    orders = [window_order(inst) for inst in instances]
+    pairs = [(o, order) for inst, order_k in zip(instances, orders) for o, order in zip(inst.orbits, order_k)]
+    for step in GRID_STEPS:
+        # A cheap look first (ONERA's 190 s windows): a window's states times half the windows
+        # open beside it, the near steps it surely has, is already past the work; no O(W^2) look.
+        if max(sum(_overlap_work(o, step) for o in inst.orbits) for inst in instances) > GRID_WORK:
+            continue
+        gaps = [min_gap(o, order, step) for o, order in pairs]
+        if any(x is None for x in gaps):
+            return None  # a gap < 1 here is < 1 on every coarser grid too
+        block = min(gaps, default=1)
+        work = [sum(grid_work(o, order, step, block) for o, order in zip(inst.orbits, order_k))
+                for inst, order_k in zip(instances, orders)]
+        if max(work) <= GRID_WORK:
+            return step, block
+    return None
 
 
 def _batch(instances: Sequence[Instance]):
-    """(shape, [K] batched DualProblem, ordered, labels) of one padded batch; `ordered`: the full
-    DP is needed, some orbit keeps its order; `labels`: memory labels (memory_labels)."""
+    """(shape, [K] batched DualProblem, kernel, labels, grid step or None) of one padded batch; `kernel`: the orbit
+    term (dual_value): "ordered" where some orbit keeps its order, else "timed" where the agile
+    orbits fit a time grid (grid_step), else "knapsack"; `labels`: memory labels (memory_labels)."""
     shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
     ordered = any_sequenced(instances)
+    grid = None if ordered else grid_step(instances)
+    kernel = "ordered" if ordered else "timed" if grid is not None else "knapsack"
     labels = memory_labels(shape, ordered)
-    problems = [dual_problem(i, shape, labels, pairs=ordered) for i in instances]
-    return shape, jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems), ordered, labels
+    grids: list[list[OrbitGrid] | None] = [None] * len(instances)
+    pad = (1, 1, 1, 1, 1)
+    if kernel == "timed":
+        grids = [[orbit_grid(o, order, grid[0], shape[1], grid[1]) for o, order in zip(i.orbits, window_order(i))] for i in instances]
+        pad = tuple(max(sizes) for sizes in zip(*(grid_sizes(g) for per in grids for g in per)))
+    problems = [dual_problem(i, shape, labels, pairs=ordered, grids=g, grid_pad=pad) for i, g in zip(instances, grids)]
+    return shape, jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems), kernel, labels, grid and grid[0]
+
+
+def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[tuple[str, int, int]]:
+    """[(kernel, steps, chunk)] the descent runs in order; `timed`: under a time limit, where an
+    agile batch starts with knapsack steps (WARM_STEPS; without a limit they cost more than they
+    save: 15-300, 300 steps, 3.30 % cold against 3.93 % after 100 knapsack steps)."""
+    if kernel != "timed" or not timed:
+        return [(kernel, iterations, chunk)]
+    warm = min(WARM_STEPS, iterations)
+    return [("knapsack", warm, chunk), ("timed", iterations - warm, max(1, chunk // TIMED_CHUNK))]
 
 
 def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int):
@@ -413,30 +494,39 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
     """Upper bounds for `instances` (all in one padded batch). `targets`: a known schedule's value
     per instance (Polyak's step aims at it; default 0). `starts`: schedules whose marginal values
     w_i e^{-y_i} start the prices (default: w_i / 2). Stops after `iterations` steps or `time_limit`
-    seconds (checked between chunks; the first chunk always runs). `prepared`: these instances'
-    batch as compile_in_background built it (else it is built here)."""
+    seconds (checked between chunks; the first chunk always runs; an agile batch's timed steps
+    start only while time is left, see WARM_STEPS). `prepared`: these instances' batch as
+    compile_in_background built it (else it is built here)."""
     with jax.enable_x64(True):
         t0 = time.perf_counter()
-        shape, batch, ordered, labels = prepared or _batch(instances)
+        shape, batch, kernel, labels, step = prepared or _batch(instances)
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
         targets = np.asarray(targets if targets is not None else [0.0] * len(instances), float)
         lam, mu, nu, target, theta, best, stall = _start_state(lam, targets, shape[0])
-        done = 0
-        while done < iterations:
-            steps = min(chunk, iterations - done)
-            lam, mu, nu, theta, best, stall = jax.block_until_ready(
-                _descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, ordered=ordered, labels=labels))
-            done += steps
-            if time_limit is not None and time.perf_counter() - t0 >= time_limit:
-                break
+        done, term = 0, kernel
+        for phase, (name, total, size) in enumerate(_phases(kernel, iterations, chunk, time_limit is not None)):
+            share = WARM_SHARE if name != kernel else 1.0
+            if phase:  # a new relaxation: its own step size
+                theta, stall = jnp.ones_like(theta), jnp.zeros_like(stall)
+            ran = 0
+            while ran < total:
+                if phase and time_limit is not None and time.perf_counter() - t0 >= time_limit * share:
+                    break
+                steps = min(size, total - ran)
+                lam, mu, nu, theta, best, stall = jax.block_until_ready(
+                    _descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, kernel=name, labels=labels))
+                ran, done, term = ran + steps, done + steps, name
+                if time_limit is not None and time.perf_counter() - t0 >= time_limit * share:
+                    break
         seconds = (time.perf_counter() - t0) / len(instances)
         best_np, lam_np = np.asarray(best), np.asarray(lam)
-    return [BoundResult(float(best_np[r]), done, seconds, window_prices(inst, shape, lam_np[r]), labels)
+    return [BoundResult(float(best_np[r]), done, seconds, window_prices(inst, shape, lam_np[r]), labels, term,
+                        step if term == "timed" else None)
             for r, inst in enumerate(instances)]
 
 
 def compile_in_background(instances: Sequence[Instance], iterations: int, chunk: int) -> Callable[[], tuple | None]:
-    """Builds the batch of `lagrangian_bounds(instances, iterations=..., chunk=...)` and compiles
+    """Builds the batch of `lagrangian_bounds(instances, iterations=..., chunk=..., time_limit=...)` and compiles
     its dual step (one chunk run at neutral prices) in a daemon thread, so that a bound run later
     in this process spends its time on steps: the solve pipeline starts it before the search,
     whose cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Returns a
@@ -448,11 +538,13 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
         try:
             with jax.enable_x64(True):
                 prepared = _batch(instances)
-                shape, batch, ordered, labels = prepared
+                shape, batch, kernel, labels, _ = prepared
                 lam, mu, nu, target, theta, best, stall = _start_state(
                     np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0])
-                for steps in sorted({min(chunk, iterations), iterations % chunk} - {0}):
-                    jax.block_until_ready(_descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, ordered=ordered, labels=labels))
+                for name, total, size in _phases(kernel, iterations, chunk, timed=True):
+                    for steps in sorted({min(size, total), total % size} - {0}):
+                        jax.block_until_ready(_descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, kernel=name,
+                                                       labels=labels))
                 built.append(prepared)
         except Exception:  # noqa: BLE001 - a warm-up only; the bound itself reports any error
             pass

@@ -1,0 +1,349 @@
+"""Time-indexed paths: the orbit term for agile windows, a relaxation that keeps the setups.
+
+An agile window v may start anywhere in [start_v, latest_v], so no fixed order of the windows
+holds and the start-order DP of `lagrange.longest_path` is not valid. Here a state is a window and
+a start time on a grid of `step` seconds (orbit-local): a true start s maps to the grid point
+g = ceil(s / step) (g * step in [s, s + step)). Two consecutive observations u -> v of a feasible
+schedule (s_v >= s_u + d_u + setup_uv - TIME_TOL) then have
+
+    g_v - g_u >= gap_uv := floor((d_u + setup_uv - TIME_TOL) / step)
+
+so every feasible sequence is a path through states with these gaps, and the best such path
+bounds the orbit's best sequence. The relaxation gives away up to `step` seconds per transition and
+admits paths that come back to a window; a window's setups, the orbit's main slack under the
+unsequenced term, are kept. Memory and energy are priced (mu, nu) by the caller, not labelled.
+
+The DP sweeps the grid in time (gap_uv >= 1 is required: every state depends on earlier grid
+points only). A state (v, g) takes the best of: nothing before it; a *near* predecessor u, one whose
+states may lie in (g - far_v, g - gap_uv], at the best state of u with g_u <= g - gap_uv, less
+nu * slew_uv; or any state at all with g_u <= g - far_v, far_v = max_u gap_uv, which may precede v
+whatever its window (so one running maximum over the grid covers every far predecessor), less
+nu * min_u slew_uv (no more than the true slew: still a relaxation). Per grid point the work is
+[active windows, near predecessors]; a 15-300 instance has ~25 x 45 over ~900 points per orbit.
+"""
+
+from __future__ import annotations
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..numerics import TIME_TOL
+
+# Grid steps tried, finest first: the finest whose work (states x near predecessors per instance)
+# stays under GRID_WORK is used; none fitting (e.g. ONERA's 190 s windows), the orbit keeps the
+# unsequenced term.
+GRID_STEPS = (0.25, 0.5, 1.0, 2.0, 4.0)
+GRID_WORK = 8e6
+
+
+@chex.dataclass(frozen=True)
+class OrbitGrid:
+    """One orbit's time grid (NumPy, unbatched; windows in the caller's order, W padded windows
+    with row W a dummy that is never a state). S: states per window, K: near predecessors per
+    window, NB: blocks of B grid points, A: windows open in one block."""
+
+    first: np.ndarray  # [W + 1] int32, the window's first grid point (0 for padding)
+    last: np.ndarray  # [W + 1] int32, its number of states - 1 (-1: not a window)
+    near: np.ndarray  # [W + 1, K] int32, v's near predecessors u (W: padding)
+    near_shift: np.ndarray  # [W + 1, K] int32, gap_uv + u's first grid point: v at g may follow u's states <= g - shift
+    near_last: np.ndarray  # [W + 1, K] int32, u's last state (-1: padding)
+    near_slew: np.ndarray  # [W + 1, K] float64, slew energy u -> v
+    far_gap: np.ndarray  # [W + 1] int32, far_v = max_u gap_uv
+    far_slew: np.ndarray  # [W + 1] float64, min_u slew_uv
+    active: np.ndarray  # [NB, A] int32, the windows with a state in that block of B grid points (W: padding)
+    slots: np.ndarray  # [S] int32, 0..S-1 (its length carries S into a compiled function)
+    block: np.ndarray  # [B] int32, 0..B-1 (so does its length: grid points per block)
+
+
+def _gaps(o, order: np.ndarray, step: float) -> tuple[np.ndarray, ...] | None:
+    """(first, last grid point per window, gap [u, v], near [u, v], far [v]) or None if some gap
+    u -> v is < 1 (an observation and its setup shorter than a grid step)."""
+    w = len(order)
+    start = o.start[order] - o.origin
+    latest = o.latest_start[order] - o.origin
+    first = np.ceil((start - TIME_TOL) / step).astype(np.int64)
+    last = np.ceil((latest + TIME_TOL) / step).astype(np.int64)
+    need = o.duration[order][:, None] + o.setup_time[np.ix_(order, order)]  # [u, v]
+    gap = np.floor((need - 2 * TIME_TOL) / step).astype(np.int64)
+    off = ~np.eye(w, dtype=bool)
+    if w > 1 and gap[off].min() < 1:
+        return None
+    far = np.maximum(1, np.where(off, gap, 0).max(axis=0)) if w > 1 else np.ones(w, np.int64)
+    # u is near v when one of its states may be in (g_v - far_v, g_v - gap_uv] for one of v's g_v
+    near = (first[:, None] <= last[None, :] - gap) & (last[:, None] > first[None, :] - far[None, :]) & off
+    return first, last, gap, near, far
+
+
+MAX_BLOCK = 64  # grid points per block of the sweep, at most
+
+
+def min_gap(o, order: np.ndarray, step: float) -> int | None:
+    """The smallest gap_uv of the orbit on a `step` grid (None: < 1; MAX_BLOCK: fewer than two windows)."""
+    g = _gaps(o, order, step)
+    if g is None:
+        return None
+    gap = g[2]
+    w = len(order)
+    return MAX_BLOCK if w < 2 else int(min(MAX_BLOCK, gap[~np.eye(w, dtype=bool)].min()))
+
+
+def grid_work(o, order: np.ndarray, step: float, block: int) -> float:
+    """The sweep's work for this orbit, block x open windows x near predecessors summed over its
+    blocks (the padded [A, K, B] arrays of one block, as timed_path sees them)."""
+    if len(order) == 0:
+        return 0.0
+    first, last, _, near, _ = _gaps(o, order, step)
+    blocks = int(last.max()) // block + 1
+    opened = max(int(np.sum((first <= (bl + 1) * block - 1) & (last >= bl * block))) for bl in range(blocks))
+    return float(blocks * block * opened * max(1, int(near.sum(axis=0).max())))
+
+
+def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int) -> OrbitGrid:
+    """The grid arrays of one orbit (windows in `order`) on a `step` grid swept in blocks of
+    `block` points (<= every gap_uv), unpadded in K, NB, A and S (pad_grids pads)."""
+    w = len(order)
+    first_all = np.zeros(w_pad + 1, np.int32)
+    last_all = np.full(w_pad + 1, -1, np.int32)
+    far_gap = np.full(w_pad + 1, np.iinfo(np.int32).max // 2, np.int32)  # no far predecessor
+    far_slew = np.zeros(w_pad + 1)
+    near_idx = np.full((w_pad + 1, 1), w_pad, np.int32)
+    near_shift = np.zeros((w_pad + 1, 1), np.int32)
+    near_last = np.full((w_pad + 1, 1), -1, np.int32)
+    near_slew = np.zeros((w_pad + 1, 1))
+    active = np.full((1, 1), w_pad, np.int32)
+    slots = np.arange(1, dtype=np.int32)
+    if w > 0:
+        first, last, gap, near, far = _gaps(o, order, step)
+        slew = o.slew_energy[np.ix_(order, order)]
+        k = max(1, int(near.sum(axis=0).max()))
+        near_idx = np.full((w_pad + 1, k), w_pad, np.int32)
+        near_shift = np.zeros((w_pad + 1, k), np.int32)
+        near_last = np.full((w_pad + 1, k), -1, np.int32)
+        near_slew = np.zeros((w_pad + 1, k))
+        for v in range(w):
+            us = np.flatnonzero(near[:, v])
+            near_idx[v, : len(us)] = us
+            near_shift[v, : len(us)] = gap[us, v] + first[us]
+            near_last[v, : len(us)] = last[us] - first[us]
+            near_slew[v, : len(us)] = slew[us, v]
+        first_all[:w], last_all[:w] = first, last - first
+        if w > 1:  # (a single window has no predecessor at all)
+            far_gap[:w] = far
+            far_slew[:w] = np.where(~np.eye(w, dtype=bool), slew, np.inf).min(axis=0)
+        blocks = int(last.max()) // block + 1
+        opened = [np.flatnonzero((first <= (bl + 1) * block - 1) & (last >= bl * block)) for bl in range(blocks)]
+        active = np.full((blocks, max(1, max(len(x) for x in opened))), w_pad, np.int32)
+        for bl, vs in enumerate(opened):
+            active[bl, : len(vs)] = vs
+        slots = np.arange(int((last - first).max()) + 1, dtype=np.int32)
+    return OrbitGrid(first=first_all, last=last_all, near=near_idx, near_shift=near_shift, near_last=near_last, near_slew=near_slew,
+                     far_gap=far_gap, far_slew=far_slew, active=active, slots=slots, block=np.arange(block, dtype=np.int32))
+
+
+def empty_grid(w_pad: int) -> OrbitGrid:
+    """The grid of an orbit without windows (also the placeholder where no orbit needs one)."""
+    return orbit_grid(None, np.zeros(0, int), 1.0, w_pad, 1)
+
+
+def pad_grids(grids: list[OrbitGrid], k: int = 1, nb: int = 1, a: int = 1, states: int = 1, block: int = 1) -> OrbitGrid:
+    """Stack orbit grids into [M, ...] arrays, padding K, NB, A and S (at least the given sizes)
+    with dummies. Every grid with a state has the batch's block length B; one without (empty_grid)
+    takes it too."""
+    k = max(k, max(g.near.shape[1] for g in grids))
+    nb = max(nb, max(g.active.shape[0] for g in grids))
+    a = max(a, max(g.active.shape[1] for g in grids))
+    states = max(states, max(g.slots.shape[0] for g in grids))
+    block = max(block, max(g.block.shape[0] for g in grids))
+    assert all(g.block.shape[0] == block for g in grids if np.any(g.last >= 0)), "one block length per batch"
+    dummy = grids[0].first.shape[0] - 1
+
+    def pad(x, shape, fill):
+        out = np.full(shape, fill, x.dtype)
+        out[tuple(slice(0, n) for n in x.shape)] = x
+        return out
+
+    return OrbitGrid(
+        first=np.stack([g.first for g in grids]), last=np.stack([g.last for g in grids]),
+        near=np.stack([pad(g.near, (dummy + 1, k), dummy) for g in grids]),
+        near_shift=np.stack([pad(g.near_shift, (dummy + 1, k), 0) for g in grids]),
+        near_last=np.stack([pad(g.near_last, (dummy + 1, k), -1) for g in grids]),
+        near_slew=np.stack([pad(g.near_slew, (dummy + 1, k), 0.0) for g in grids]),
+        far_gap=np.stack([g.far_gap for g in grids]), far_slew=np.stack([g.far_slew for g in grids]),
+        active=np.stack([pad(g.active, (nb, a), dummy) for g in grids]),
+        slots=np.stack([np.arange(states, dtype=np.int32)] * len(grids)),
+        block=np.stack([np.arange(block, dtype=np.int32)] * len(grids)))
+
+
+def grid_sizes(grid: OrbitGrid) -> tuple[int, int, int, int, int]:
+    """(K, NB, A, S, B) of a grid, for padding a batch to one shape."""
+    return grid.near.shape[-1], grid.active.shape[-2], grid.active.shape[-1], grid.slots.shape[-1], grid.block.shape[-1]
+
+
+def _top2(x, y):
+    """Merge two summaries (best, its key, its id, second, its id), second = the best whose key
+    differs from best's: associative, so prefixes come from lax.associative_scan."""
+    xb, xk, xa, xs, xsa = x
+    yb, yk, ya, ys, ysa = y
+    take = yb > xb
+    b, k, a = jnp.where(take, yb, xb), jnp.where(take, yk, xk), jnp.where(take, ya, xa)
+    x_other, x_at = jnp.where(xk != k, xb, xs), jnp.where(xk != k, xa, xsa)
+    y_other, y_at = jnp.where(yk != k, yb, ys), jnp.where(yk != k, ya, ysa)
+    take2 = y_other > x_other
+    return b, k, a, jnp.where(take2, y_other, x_other), jnp.where(take2, y_at, x_at)
+
+
+def _running(start, xs, axis: int):
+    """The running _top2 summaries of `xs` along `axis`, each merged with `start` (the summary
+    before them): unrolled for a short block, else an associative scan."""
+    n = xs[0].shape[axis]
+    if n <= 8:
+        out, acc = [], start
+        for i in range(n):
+            acc = _top2(acc, tuple(jnp.take(x, i, axis=axis) for x in xs))
+            out.append(acc)
+        return tuple(jnp.stack(parts, axis=axis) for parts in zip(*out))
+    run = jax.lax.associative_scan(_top2, xs, axis=axis)
+    return _top2(tuple(jnp.expand_dims(p, axis) for p in start), run)
+
+
+def _choose(near, near_keys, far, far_key, start, exclude):
+    """(value, key, which: 0 near / 1 far / 2 start, k: the near index) of the best step into a
+    state among those whose predecessor window is not `exclude` (-3: none); start: 0 or -inf (a
+    path may start here). Ties: start, then near. The sweep and the read-back both choose here."""
+    near = jnp.where(near_keys != exclude[..., None], near, -jnp.inf)
+    k = jnp.argmax(near, axis=-1)
+    near_best = jnp.take_along_axis(near, k[..., None], axis=-1)[..., 0]
+    near_key = jnp.take_along_axis(near_keys, k[..., None], axis=-1)[..., 0]
+    far = jnp.where(far_key != exclude, far, -jnp.inf)
+    start = jnp.where(exclude != -1, start, -jnp.inf)
+    moved = jnp.maximum(near_best, far)
+    which = jnp.where(start >= moved, 2, jnp.where(far > near_best, 1, 0))
+    value = jnp.where(which == 2, start, moved)
+    key = jnp.where(which == 2, -1, jnp.where(which == 1, far_key, near_key))
+    return value, key, which, k
+
+
+def timed_path(prize: chex.Array, grid: OrbitGrid, nu: chex.Array) -> tuple[chex.Array, chex.Array, chex.Array]:
+    """(value, [W] visits per window, slew energy paid) of the best time-indexed path of one orbit
+    without 2-cycles (v -> u -> v; module docstring); a path may be empty. prize: [W] (-inf for
+    padding); nu: [] the energy price (a near step costs nu * slew_uv, a far one nu * min_u
+    slew_uv). The sweep keeps values and the best predecessor windows; the path is read back
+    afterwards by recomputing each of its steps (state ids v * S + j, S = the most grid points of
+    one window)."""
+    w = prize.shape[0]
+    s, b = grid.slots.shape[0], grid.block.shape[0]
+    t = grid.block  # [B] 0..B-1
+    prize = jnp.concatenate([prize, jnp.full(1, -jnp.inf, prize.dtype)])
+    length = grid.active.shape[0] * b
+    near_slew = nu * grid.near_slew
+    far_slew = nu * grid.far_slew
+    neg = jnp.asarray(-jnp.inf, prize.dtype)
+
+    def candidates(tables, by_time, v, g):
+        """Near steps [..., K] (value, key = u, u, u's state index) and the far step (value, key,
+        state id) into v at grid point(s) g; a near step from u takes u's best path up to the
+        state the gap allows whose predecessor is not v (2-cycle), a far one the best path by
+        g - far_v whose last window is not v."""
+        values, _ = tables
+        q = g[..., None] - grid.near_shift[v]
+        last_u = grid.near_last[v]
+        qc = jnp.clip(q, 0, jnp.maximum(last_u, 0))
+        u = grid.near[v]
+        prefix = values[u, qc]  # [..., K, 3]: one gather of (best, second, best_from)
+        usable = jnp.where(prefix[..., 2] == v[..., None], prefix[..., 1], prefix[..., 0])
+        near = jnp.where((q >= 0) & (last_u >= 0), usable - near_slew[v], -jnp.inf)
+        t1, tk, t1at, t2, t2at = by_time
+        h = g - grid.far_gap[v]
+        hc = jnp.maximum(h, 0)
+        self_ = tk[hc] == v
+        far = jnp.where(h >= 0, jnp.where(self_, t2[hc], t1[hc]) - far_slew[v], -jnp.inf)
+        far_at = jnp.where(self_, t2at[hc], t1at[hc])
+        far_key = jnp.where(far_at >= 0, far_at // s, -2)
+        return near, u, qc, far, far_key, far_at
+
+    def sweep(carry, blk):
+        # Per state (u, j), the _top2 summary of u's first j + 1 states keyed by the window
+        # before each on its best path (-1: it starts there): values[u, j] = (best, second,
+        # best's window before, as a float: exact), states[u, j] = (the window before state j
+        # itself, best's state, second's state).
+        # by_time[h]: the summary of every state at or before grid point h keyed by its window.
+        # A block's states depend on earlier blocks only (every gap >= the block length).
+        tables, by_time = carry
+        values, states = tables
+        v = grid.active[blk]  # [A]
+        g = blk * b + t  # [B]
+        vb, gb = jnp.broadcast_to(v[:, None], (v.shape[0], b)), jnp.broadcast_to(g[None, :], (v.shape[0], b))
+        j = gb - grid.first[vb]  # [A, B]
+        real = (j >= 0) & (j <= grid.last[vb])
+        near, u, _, far, far_key, _ = candidates(tables, by_time, vb, gb)
+        # the best near step, its window and the best near step from another window (the near
+        # windows of v are distinct), then the best and the best from another window overall
+        pick = jnp.argmax(near, axis=-1)
+        near_best = jnp.take_along_axis(near, pick[..., None], axis=-1)[..., 0]
+        near_key = jnp.take_along_axis(u, pick[..., None], axis=-1)[..., 0]
+        near_next = jnp.max(jnp.where(jnp.arange(near.shape[-1]) == pick[..., None], -jnp.inf, near), axis=-1)
+        zero = jnp.zeros_like(far)
+        c1, k1, which, _ = _choose(near_best[..., None], near_key[..., None], far, far_key, zero, jnp.full(far.shape, -3))
+        near_other = jnp.where(near_key == k1, near_next, near_best)  # the best near step whose window is not k1
+        c2 = jnp.maximum(near_other, jnp.where(far_key != k1, far, -jnp.inf))
+        c2 = jnp.where(which == 2, c2, jnp.maximum(c2, 0.0))  # starting here is another window (-1) unless k1 is it
+        v1 = jnp.where(real, prize[vb] + c1, -jnp.inf)
+        v2 = jnp.where(real, prize[vb] + c2, -jnp.inf)
+        k1 = jnp.where(real, k1, -2)
+        # v's running summary: its state before the block, then along the block
+        before = jnp.clip(j[:, 0] - 1, 0, s - 1)
+        has = (j[:, 0] >= 1) & (j[:, 0] - 1 <= grid.last[v])
+        pv, ps = values[v, before], states[v, before]
+        prev = (jnp.where(has, pv[:, 0], -jnp.inf), jnp.where(has, pv[:, 2].astype(jnp.int32), -2), ps[:, 1],
+                jnp.where(has, pv[:, 1], -jnp.inf), ps[:, 2])
+        here = (v1, k1, j, v2, j)
+        run = _running(prev, here, axis=1)
+        col = jnp.where(real, j, s)  # out of range: the scatter drops it
+        values = values.at[vb, col].set(jnp.stack([run[0], run[3], run[1].astype(prize.dtype)], axis=-1), mode="drop")
+        states = states.at[vb, col].set(jnp.stack([k1, run[2], run[4]], axis=-1), mode="drop")
+        tables = (values, states)
+        # the summary of the block's states at each grid point, then running along the grid
+        top = jnp.argmax(v1, axis=0)  # [B]
+        top_value = v1[top, t]
+        rest = jnp.where(jnp.arange(v.shape[0])[:, None] == top[None, :], -jnp.inf, v1)
+        nxt = jnp.argmax(rest, axis=0)
+        ids = vb * s + jnp.clip(j, 0, s - 1)
+        point = (top_value, jnp.where(top_value > -jnp.inf, v[top], -2), ids[top, t], rest[nxt, t], ids[nxt, t])
+        at = jnp.maximum(blk * b - 1, 0)
+        earlier = tuple(x[at] for x in by_time)
+        earlier = (jnp.where(blk > 0, earlier[0], neg), jnp.where(blk > 0, earlier[1], -2), earlier[2],
+                   jnp.where(blk > 0, earlier[3], neg), earlier[4])
+        run = _running(earlier, point, axis=0)
+        by_time = tuple(jax.lax.dynamic_update_slice(x, r, (blk * b,)) for x, r in zip(by_time, run))
+        return (tables, by_time), None
+
+    tables = (jnp.broadcast_to(jnp.array([-jnp.inf, -jnp.inf, -2.0], prize.dtype), (w + 1, s, 3)),
+              jnp.broadcast_to(jnp.array([-2, 0, 0], jnp.int32), (w + 1, s, 3)))
+    by_time = (jnp.full(length, -jnp.inf, prize.dtype), jnp.full(length, -2, jnp.int32), jnp.full(length, -1, jnp.int32),
+               jnp.full(length, -jnp.inf, prize.dtype), jnp.full(length, -1, jnp.int32))
+    (tables, by_time), _ = jax.lax.scan(sweep, (tables, by_time), jnp.arange(grid.active.shape[0], dtype=jnp.int32))
+    values, states = tables
+
+    def back(carry):
+        # The step into state (v, j) on label 1 (its best path) or 2 (its best whose window
+        # before is not came[v, j]): recomputed by the sweep's own arithmetic and choice.
+        node, label, visits, slew = carry
+        v, j = node // s, node % s
+        g = grid.first[v] + j
+        near, u, qc, far, far_key, far_at = candidates(tables, by_time, v, g)
+        exclude = jnp.where(label == 2, states[v, j, 0], -3)
+        value, _, which, k = _choose(near, u, far, far_key, jnp.zeros((), prize.dtype), exclude)
+        uk, qk = u[k], qc[k]
+        state = jnp.where(values[uk, qk, 2] == v, states[uk, qk, 2], states[uk, qk, 1])
+        nxt = jnp.where(which == 0, uk * s + state, jnp.where(which == 1, far_at, -1))
+        nxt_label = jnp.where((which == 0) & (states[uk, state, 0] == v), 2, 1).astype(jnp.int32)
+        paid = jnp.where(which == 0, grid.near_slew[v, k], jnp.where(which == 1, grid.far_slew[v], 0.0))
+        nxt = jnp.where(value > -jnp.inf, nxt, -1)
+        return nxt, nxt_label, visits.at[v].add(1.0), slew + paid
+
+    total, end = by_time[0][-1], by_time[2][-1]
+    first = (jnp.where(total > 0.0, end, jnp.int32(-1)), jnp.int32(1), jnp.zeros(w + 1, prize.dtype), jnp.zeros((), prize.dtype))
+    _, _, visits, slew = jax.lax.while_loop(lambda c: c[0] >= 0, back, first)
+    return jnp.maximum(total, 0.0), visits[:w], slew

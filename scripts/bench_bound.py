@@ -63,7 +63,9 @@ def main() -> None:
                "solve_gap_mean_pct": statistics.fmean(timed), "solve_gap_worst_pct": max(timed),
                "solve_bound_steps": solved[0]["solver"]["bound"]["iterations"],
                "solve_bound_seconds_per_instance": solved[0]["solver"]["times"]["bound_seconds"],
-               "memory_labels": solved[0]["solver"]["bound"].get("memory_labels"), "iterations": a.iterations,
+               "memory_labels": solved[0]["solver"]["bound"].get("memory_labels"),
+               "orbit_term": solved[0]["solver"]["bound"].get("orbit_term"), "grid_step": solved[0]["solver"]["bound"].get("grid_step"),
+               "iterations": a.iterations,
                "mean_gap_pct": statistics.fmean(gaps), "worst_gap_pct": max(gaps), "bound_seconds_per_instance": seconds[0],
                "bound_command_wall_s": wall}
         print(json.dumps(row), flush=True)

@@ -87,6 +87,11 @@ MIN_GAIN = 1e-4
 WARM_STEPS = 100
 WARM_SHARE = 0.5
 TIMED_CHUNK = 5
+# The timed steps move along d = g + MOMENTUM * d_before (a heavy ball: the direction carried from
+# step to step and chunk to chunk): 15-300, after 100 knapsack steps, mean gap after 50 / 100 timed
+# steps 5.38 / 4.30 % -> 4.43 / 3.96 % (0.7: 4.67 / 3.90; 0.85: 4.70 / 3.84). The other terms keep
+# plain steps (21-120, 300 steps: 0.68 % either way).
+MOMENTUM = {"timed": 0.5}
 
 
 @chex.dataclass(frozen=True)
@@ -373,15 +378,21 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
     return tasks + orbits + problem.slack, g_lam, g_mu, g_nu
 
 
-def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stall, steps: int, kernel: str, labels: int):
+def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stall, heading, steps: int, kernel: str,
+                   labels: int):
     """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta, the
-    lowest bound and the steps since it last fell (carried from chunk to chunk, so the step halves
-    after PATIENCE stalled steps whatever the chunk size)."""
+    lowest bound, the steps since it last fell and the heading (the last direction, for MOMENTUM;
+    all carried from chunk to chunk, so the step halves after PATIENCE stalled steps whatever the
+    chunk size)."""
+    beta = MOMENTUM.get(kernel, 0.0)
 
-    def one(problem, lam, mu, nu, target, theta, best, stall):
+    def one(problem, lam, mu, nu, target, theta, best, stall, heading):
         def body(_, carry):
-            lam, mu, nu, theta, best, stall = carry
+            lam, mu, nu, theta, best, stall, heading = carry
             value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu, kernel, labels)
+            if beta:
+                g_lam, g_mu, g_nu = (g + beta * d for g, d in zip((g_lam, g_mu, g_nu), heading))
+                heading = (g_lam, g_mu, g_nu)
             improved = value < best - max(MIN_GAIN, 1e-9) * jnp.maximum(1.0, jnp.abs(best))
             best = jnp.minimum(best, value)
             stall = jnp.where(improved, 0, stall + 1)
@@ -396,11 +407,11 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stal
             lam = lam - t * g_lam
             mu = jnp.maximum(0.0, mu - t * g_mu_s / m_scale)
             nu = jnp.maximum(0.0, nu - t * g_nu_s / e_scale)
-            return lam, mu, nu, theta, best, stall
+            return lam, mu, nu, theta, best, stall, heading
 
-        return jax.lax.fori_loop(0, steps, body, (lam, mu, nu, theta, best, stall))
+        return jax.lax.fori_loop(0, steps, body, (lam, mu, nu, theta, best, stall, heading))
 
-    return jax.vmap(one)(problems, lam, mu, nu, target, theta, best, stall)
+    return jax.vmap(one)(problems, lam, mu, nu, target, theta, best, stall, heading)
 
 
 # A module global looked up at call time, so a test can wrap it (chex.assert_max_traces).
@@ -479,13 +490,18 @@ def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[tuple
 
 
 def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int):
-    """(lam, mu, nu, target, theta, best, stall) for a [K, M * W] start; everything float64 or
+    """(lam, mu, nu, target, theta, best, stall, heading) for a [K, M * W] start; everything float64 or
     int32 by name, as a chunk returns them: a weakly typed input (a Python scalar) would make the
     second chunk compile again (seconds of the bound's share on large shapes)."""
     k = lam.shape[0]
     return (jnp.asarray(lam, jnp.float64), jnp.zeros((k, m_pad), jnp.float64), jnp.zeros((k, m_pad), jnp.float64),
             jnp.asarray(targets, jnp.float64), jnp.full(k, 1.0, jnp.float64), jnp.full(k, jnp.inf, jnp.float64),
-            jnp.zeros(k, jnp.int32))
+            jnp.zeros(k, jnp.int32), _no_heading(lam.shape, m_pad))
+
+
+def _no_heading(shape, m_pad: int):
+    """A zero heading (lambda, mu, nu directions) for a [K, M * W] batch."""
+    return (jnp.zeros(shape, jnp.float64), jnp.zeros((shape[0], m_pad), jnp.float64), jnp.zeros((shape[0], m_pad), jnp.float64))
 
 
 def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | None = None, iterations: int = 300,
@@ -502,19 +518,19 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
         shape, batch, kernel, labels, step = prepared or _batch(instances)
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
         targets = np.asarray(targets if targets is not None else [0.0] * len(instances), float)
-        lam, mu, nu, target, theta, best, stall = _start_state(lam, targets, shape[0])
+        lam, mu, nu, target, theta, best, stall, heading = _start_state(lam, targets, shape[0])
         done, term = 0, kernel
         for phase, (name, total, size) in enumerate(_phases(kernel, iterations, chunk, time_limit is not None)):
             share = WARM_SHARE if name != kernel else 1.0
-            if phase:  # a new relaxation: its own step size
-                theta, stall = jnp.ones_like(theta), jnp.zeros_like(stall)
+            if phase:  # a new relaxation: its own step size and heading
+                theta, stall, heading = jnp.ones_like(theta), jnp.zeros_like(stall), _no_heading(lam.shape, shape[0])
             ran = 0
             while ran < total:
                 if phase and time_limit is not None and time.perf_counter() - t0 >= time_limit * share:
                     break
                 steps = min(size, total - ran)
-                lam, mu, nu, theta, best, stall = jax.block_until_ready(
-                    _descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, kernel=name, labels=labels))
+                lam, mu, nu, theta, best, stall, heading = jax.block_until_ready(
+                    _descend(batch, lam, mu, nu, target, theta, best, stall, heading, steps=steps, kernel=name, labels=labels))
                 ran, done, term = ran + steps, done + steps, name
                 if time_limit is not None and time.perf_counter() - t0 >= time_limit * share:
                     break
@@ -539,12 +555,10 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
             with jax.enable_x64(True):
                 prepared = _batch(instances)
                 shape, batch, kernel, labels, _ = prepared
-                lam, mu, nu, target, theta, best, stall = _start_state(
-                    np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0])
+                state = _start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0])
                 for name, total, size in _phases(kernel, iterations, chunk, timed=True):
                     for steps in sorted({min(size, total), total % size} - {0}):
-                        jax.block_until_ready(_descend(batch, lam, mu, nu, target, theta, best, stall, steps=steps, kernel=name,
-                                                       labels=labels))
+                        jax.block_until_ready(_descend(batch, *state, steps=steps, kernel=name, labels=labels))
                 built.append(prepared)
         except Exception:  # noqa: BLE001 - a warm-up only; the bound itself reports any error
             pass

@@ -242,26 +242,25 @@ def timed_path(prize: chex.Array, grid: OrbitGrid, nu: chex.Array) -> tuple[chex
     neg = jnp.asarray(-jnp.inf, prize.dtype)
 
     def candidates(tables, by_time, v, g):
-        """Near steps [..., K] (value, key = u, u, u's state index) and the far step (value, key,
-        state id) into v at grid point(s) g; a near step from u takes u's best path up to the
-        state the gap allows whose predecessor is not v (2-cycle), a far one the best path by
-        g - far_v whose last window is not v."""
+        """Near steps [..., B, K] (value, u, u's state index) and the far step [..., B] (value, key,
+        state id) into windows v [...] at grid points g [..., B]; a near step from u takes u's
+        best path up to the state the gap allows whose window before is not v (2-cycle), a far
+        one the best path by g - far_v whose last window is not v. v's rows are read once."""
         values, _ = tables
-        q = g[..., None] - grid.near_shift[v]
-        last_u = grid.near_last[v]
+        shift, last_u, u = grid.near_shift[v][..., None, :], grid.near_last[v][..., None, :], grid.near[v][..., None, :]
+        q = g[..., None] - shift
         qc = jnp.clip(q, 0, jnp.maximum(last_u, 0))
-        u = grid.near[v]
-        prefix = values[u, qc]  # [..., K, 3]: one gather of (best, second, best_from)
-        usable = jnp.where(prefix[..., 2] == v[..., None], prefix[..., 1], prefix[..., 0])
-        near = jnp.where((q >= 0) & (last_u >= 0), usable - near_slew[v], -jnp.inf)
+        prefix = values[u, qc]  # [..., B, K, 3]: one gather of (best, second, best's window before)
+        usable = jnp.where(prefix[..., 2] == v[..., None, None], prefix[..., 1], prefix[..., 0])
+        near = jnp.where((q >= 0) & (last_u >= 0), usable - near_slew[v][..., None, :], -jnp.inf)
         t1, tk, t1at, t2, t2at = by_time
-        h = g - grid.far_gap[v]
+        h = g - grid.far_gap[v][..., None]
         hc = jnp.maximum(h, 0)
-        self_ = tk[hc] == v
-        far = jnp.where(h >= 0, jnp.where(self_, t2[hc], t1[hc]) - far_slew[v], -jnp.inf)
+        self_ = tk[hc] == v[..., None]
+        far = jnp.where(h >= 0, jnp.where(self_, t2[hc], t1[hc]) - far_slew[v][..., None], -jnp.inf)
         far_at = jnp.where(self_, t2at[hc], t1at[hc])
         far_key = jnp.where(far_at >= 0, far_at // s, -2)
-        return near, u, qc, far, far_key, far_at
+        return near, jnp.broadcast_to(u, near.shape), qc, far, far_key, far_at
 
     def sweep(carry, blk):
         # Per state (u, j), the _top2 summary of u's first j + 1 states keyed by the window
@@ -277,7 +276,7 @@ def timed_path(prize: chex.Array, grid: OrbitGrid, nu: chex.Array) -> tuple[chex
         vb, gb = jnp.broadcast_to(v[:, None], (v.shape[0], b)), jnp.broadcast_to(g[None, :], (v.shape[0], b))
         j = gb - grid.first[vb]  # [A, B]
         real = (j >= 0) & (j <= grid.last[vb])
-        near, u, _, far, far_key, _ = candidates(tables, by_time, vb, gb)
+        near, u, _, far, far_key, _ = candidates(tables, by_time, v, jnp.broadcast_to(g, (v.shape[0], b)))
         # the best near step, its window and the best near step from another window (the near
         # windows of v are distinct), then the best and the best from another window overall
         pick = jnp.argmax(near, axis=-1)
@@ -332,7 +331,7 @@ def timed_path(prize: chex.Array, grid: OrbitGrid, nu: chex.Array) -> tuple[chex
         node, label, visits, slew = carry
         v, j = node // s, node % s
         g = grid.first[v] + j
-        near, u, qc, far, far_key, far_at = candidates(tables, by_time, v, g)
+        near, u, qc, far, far_key, far_at = (x[0] for x in candidates(tables, by_time, v, g[None]))
         exclude = jnp.where(label == 2, states[v, j, 0], -3)
         value, _, which, k = _choose(near, u, far, far_key, jnp.zeros((), prize.dtype), exclude)
         uk, qk = u[k], qc[k]

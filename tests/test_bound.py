@@ -126,6 +126,29 @@ def test_timed_bound_under_a_limit_warms_up_on_the_knapsack_and_compiles_once(ti
     assert all(r.bound >= v - 1e-9 for r, v in zip(results, optima[pick]))
 
 
+def test_bound_grid_step_flag(tiny_pairs, tmp_path, capsys):
+    """`jaxsat bound --grid-step S` runs the timed term on an S-second grid (the bound valid, the
+    step recorded); a step longer than an observation plus its setup, or not positive, is one
+    error naming the flag, exit 2."""
+    import json
+
+    from jaxsat.bound import lagrange
+    from jaxsat.instance import instance_to_json
+
+    insts, optima = tiny_pairs
+    r = next(r for r in range(0, len(insts), 2) if not lagrange.any_sequenced([insts[r]]) and optima[r] > 0)
+    result = lagrangian_bounds([insts[r]], iterations=60, grid_step=0.5)[0]
+    assert result.grid_step == 0.5 and result.orbit_term == "timed" and result.bound >= optima[r] - 1e-9
+    path = tmp_path / "agile.json"
+    path.write_text(json.dumps(instance_to_json(insts[r])))
+    assert main(["bound", str(path), "--iterations", "20", "--grid-step", "0.5"]) == 0
+    row = next(line.split() for line in capsys.readouterr().out.splitlines() if line.startswith(insts[r].name))
+    assert float(row[2]) >= optima[r] - 1e-6
+    assert main(["bound", str(path), "--grid-step", "500"]) == 2
+    assert "--grid-step" in capsys.readouterr().err
+    assert main(["bound", str(path), "--grid-step", "-1"]) == 2
+
+
 def _plain_longest_path(prize, units, follows, cost):
     """Every path in start order (subsets, each consecutive pair an edge) within the labels, each
     edge's cost taken off."""

@@ -56,9 +56,22 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..check import failure_product
+from ..errors import FlagError
 from ..instance import Instance
 from ..numerics import TIME_TOL, budget_tolerance
-from .timed import GRID_STEPS, GRID_WORK, OrbitGrid, empty_grid, grid_sizes, grid_work, min_gap, orbit_grid, pad_grids, timed_path
+from .timed import (
+    GRID_STEPS,
+    GRID_WORK,
+    MAX_GRID_WORK,
+    OrbitGrid,
+    empty_grid,
+    grid_sizes,
+    grid_work,
+    min_gap,
+    orbit_grid,
+    pad_grids,
+    timed_path,
+)
 
 EPS = 1e-12  # p is capped at 1 - EPS
 PAD = 8
@@ -439,6 +452,25 @@ def _overlap_work(o, step: float) -> float:
     return float(np.sum(((o.latest_start - o.start) / step + 1) * meets) / 2)
 
 
+def fixed_grid(instances: Sequence[Instance], step: float) -> tuple[float, int]:
+    """(step, block) for a grid step the user chose (`jaxsat bound --grid-step`): every gap must be
+    >= 1 and the work at most MAX_GRID_WORK per instance, else a FlagError naming the flag."""
+    pairs = [(o, order) for inst in instances for o, order in zip(inst.orbits, window_order(inst))]
+    gaps = [min_gap(o, order, step) for o, order in pairs]
+    if any(x is None for x in gaps):
+        shortest = min(float(np.min(np.where(np.eye(len(order), dtype=bool), np.inf,
+                                             o.duration[order][:, None] + o.setup_time[np.ix_(order, order)])))
+                       for o, order in pairs if len(order) > 1)
+        raise FlagError("jaxsat bound", "--grid-step", f"{step:g} s is longer than the shortest observation plus setup "
+                        f"({shortest:g} s): choose a finer step")
+    block = min(gaps, default=1)
+    work = max(sum(grid_work(o, order, step, block) for o, order in zip(inst.orbits, window_order(inst))) for inst in instances)
+    if work > MAX_GRID_WORK:
+        raise FlagError("jaxsat bound", "--grid-step", f"a {step:g} s grid needs {work:.3g} cells per step of one instance "
+                        f"(at most {MAX_GRID_WORK:.3g}): choose a coarser step")
+    return step, block
+
+
 def grid_step(instances: Sequence[Instance]) -> tuple[float, int] | None:
     """(step, block) of the finest of GRID_STEPS whose time grids stay within GRID_WORK on every
     instance, swept in blocks of the batch's smallest gap; None where some observation plus setup
@@ -461,13 +493,14 @@ def grid_step(instances: Sequence[Instance]) -> tuple[float, int] | None:
     return None
 
 
-def _batch(instances: Sequence[Instance]):
+def _batch(instances: Sequence[Instance], step: float | None = None):
     """(shape, [K] batched DualProblem, kernel, labels, grid step or None) of one padded batch; `kernel`: the orbit
     term (dual_value): "ordered" where some orbit keeps its order, else "timed" where the agile
-    orbits fit a time grid (grid_step), else "knapsack"; `labels`: memory labels (memory_labels)."""
+    orbits fit a time grid (grid_step; `step`: this grid step instead, fixed_grid), else
+    "knapsack"; `labels`: memory labels (memory_labels)."""
     shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
     ordered = any_sequenced(instances)
-    grid = None if ordered else grid_step(instances)
+    grid = None if ordered else grid_step(instances) if step is None else fixed_grid(instances, step)
     kernel = "ordered" if ordered else "timed" if grid is not None else "knapsack"
     labels = memory_labels(shape, ordered)
     grids: list[list[OrbitGrid] | None] = [None] * len(instances)
@@ -506,16 +539,17 @@ def _no_heading(shape, m_pad: int):
 
 def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | None = None, iterations: int = 300,
                       chunk: int = 50, time_limit: float | None = None, starts: Sequence[list[list[int]]] | None = None,
-                      prepared: tuple | None = None) -> list[BoundResult]:
+                      prepared: tuple | None = None, grid_step: float | None = None) -> list[BoundResult]:
     """Upper bounds for `instances` (all in one padded batch). `targets`: a known schedule's value
     per instance (Polyak's step aims at it; default 0). `starts`: schedules whose marginal values
     w_i e^{-y_i} start the prices (default: w_i / 2). Stops after `iterations` steps or `time_limit`
     seconds (checked between chunks; the first chunk always runs; an agile batch's timed steps
     start only while time is left, see WARM_STEPS). `prepared`: these instances' batch as
-    compile_in_background built it (else it is built here)."""
+    compile_in_background built it (else it is built here). `grid_step`: seconds per grid point of
+    an agile batch's timed term (default: the finest within GRID_WORK)."""
     with jax.enable_x64(True):
         t0 = time.perf_counter()
-        shape, batch, kernel, labels, step = prepared or _batch(instances)
+        shape, batch, kernel, labels, step = prepared or _batch(instances, grid_step)
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
         targets = np.asarray(targets if targets is not None else [0.0] * len(instances), float)
         lam, mu, nu, target, theta, best, stall, heading = _start_state(lam, targets, shape[0])

@@ -36,6 +36,10 @@ from ..numerics import TIME_TOL
 # unsequenced term.
 GRID_STEPS = (0.25, 0.5, 1.0, 2.0, 4.0)
 GRID_WORK = 8e6
+# A grid step the user chooses (`jaxsat bound --grid-step`) may cost more, up to this: a finer
+# grid gives away less per transition (15-300, 150 steps: 2 s grid ~3.6 %, 0.5 s 2.98 %; 4.7x the
+# time per step).
+MAX_GRID_WORK = 2e8
 
 
 @chex.dataclass(frozen=True)

@@ -26,8 +26,8 @@ not the start order. In a batch with a sequenced orbit such an orbit's term drop
 (any subset within the memory labels; still a relaxation, looser). A batch without one takes,
 per orbit, the lower of that knapsack and time-indexed paths (timed.py: states are windows at
 grid points of `grid_step` seconds, the setups kept, memory priced only, no 2-cycles), where the
-grid fits GRID_WORK (15-300: 6.35 -> 3.30 % at 300 steps); else the knapsack alone (ONERA's 190 s
-windows). Energy is priced (nu_k),
+grid fits GRID_WORK (15-300, 300 steps from the 10 s schedules: 6.35 -> 3.44 %); else the knapsack
+alone (ONERA's 190 s windows). Energy is priced (nu_k),
 observation and slew energy alike: on a sequenced orbit the DP's edge u -> v costs nu_k rho_uv, the
 slew of that very step; an unsequenced orbit drops the slew (slew >= 0, so every feasible schedule
 meets the weaker budget). p = 1 is
@@ -93,7 +93,7 @@ LABEL_WORK = 8e6
 # (20, 1e-3): faster still at 100 steps, worse at 300 on 21-120 (0.60 %).
 PATIENCE = 10
 MIN_GAIN = 1e-4
-# A timed step costs much more than a knapsack step (15-300, 3 instances: ~220 ms against ~12 ms),
+# A timed step costs much more than a knapsack step (15-300, 3 instances: 290 ms against 9 ms),
 # so an agile batch first takes up to WARM_STEPS knapsack steps (at most WARM_SHARE of a time
 # limit; the knapsack term converges there) and the timed steps go on from their prices, checking
 # the clock every TIMED_CHUNK-th of a chunk. Every iterate of either is a valid bound.

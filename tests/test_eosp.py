@@ -182,7 +182,7 @@ def test_agile_windows_through_greedy_and_solve(tmp_path):
 
     solved = Solver(Settings(simulations=16, batch_rollouts=32).search_config(), seed=0).solve([inst])[0].document
     assert main(["solve", str(out), "--simulations", "8", "--batch-rollouts", "16", "--improve-sweeps", "2",
-                 "--out", str(tmp_path / "res"), "--quiet", "--no-cache"]) == 0
+                 "--bound-iterations", "20", "--out", str(tmp_path / "res"), "--quiet", "--no-cache"]) == 0
     pipeline = json.loads((tmp_path / "res" / f"{inst.name}.schedule.json").read_text())
     for doc in (greedy, solved, pipeline):
         assert check_schedule(inst, doc).feasible

@@ -6,20 +6,25 @@ a start time on a grid of `step` seconds (orbit-local): a true start s maps to t
 g = ceil(s / step) (g * step in [s, s + step)). Two consecutive observations u -> v of a feasible
 schedule (s_v >= s_u + d_u + setup_uv - TIME_TOL) then have
 
-    g_v - g_u >= gap_uv := floor((d_u + setup_uv - TIME_TOL) / step)
+    g_v - g_u >= gap_uv := floor((d_u + setup_uv - 2 TIME_TOL) / step)
 
 so every feasible sequence is a path through states with these gaps, and the best such path
 bounds the orbit's best sequence. The relaxation gives away up to `step` seconds per transition and
-admits paths that come back to a window; a window's setups, the orbit's main slack under the
-unsequenced term, are kept. Memory and energy are priced (mu, nu) by the caller, not labelled.
+admits paths that come back to a window, though not at once (v -> u -> v, the usual 2-cycle
+elimination: each state keeps its best path and its best whose window before differs); a
+window's setups, the orbit's main slack under the unsequenced term, are kept. Memory and energy
+are priced (mu, nu) by the caller, not labelled.
 
-The DP sweeps the grid in time (gap_uv >= 1 is required: every state depends on earlier grid
-points only). A state (v, g) takes the best of: nothing before it; a *near* predecessor u, one whose
-states may lie in (g - far_v, g - gap_uv], at the best state of u with g_u <= g - gap_uv, less
-nu * slew_uv; or any state at all with g_u <= g - far_v, far_v = max_u gap_uv, which may precede v
-whatever its window (so one running maximum over the grid covers every far predecessor), less
-nu * min_u slew_uv (no more than the true slew: still a relaxation). Per grid point the work is
-[active windows, near predecessors]; a 15-300 instance has ~25 x 45 over ~900 points per orbit.
+A state (v, g) takes the best of: nothing before it; a *near* predecessor u, one whose states may
+lie in (g - far_v, g - gap_uv], at the best state of u with g_u <= g - gap_uv (whose window before
+is not v), less nu * slew_uv; or any state of another window with g_u <= g - far_v,
+far_v = max_u gap_uv, which may precede v whatever its window (so one running summary over the
+grid covers every far predecessor), less nu * min_u slew_uv (no more than the true slew: still a
+relaxation). The DP sweeps the grid in blocks of B points, B <= every gap_uv, so a block's
+states depend on earlier blocks only and are computed at once: [A, B, K] work per block (windows
+open in it, points, near predecessors); 15-300 on a 2 s grid has 149 blocks of 3 points,
+A = 25, K = 47 per orbit. The sweep keeps values; the path is read back by recomputing each of
+its steps with the same arithmetic.
 """
 
 from __future__ import annotations
@@ -31,9 +36,9 @@ import numpy as np
 
 from ..numerics import TIME_TOL
 
-# Grid steps tried, finest first: the finest whose work (states x near predecessors per instance)
-# stays under GRID_WORK is used; none fitting (e.g. ONERA's 190 s windows), the orbit keeps the
-# unsequenced term.
+# Grid steps tried, finest first: the finest whose sweep work per instance (grid_work: the padded
+# [A, B, K] of every block, summed over orbits) stays under GRID_WORK is used; none fitting (e.g.
+# ONERA's 190 s windows), the batch keeps the unsequenced term.
 GRID_STEPS = (0.25, 0.5, 1.0, 2.0, 4.0)
 GRID_WORK = 8e6
 # A grid step the user chooses (`jaxsat bound --grid-step`) may cost more, up to this: a finer

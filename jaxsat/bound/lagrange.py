@@ -67,9 +67,11 @@ from .timed import (
     empty_grid,
     grid_sizes,
     grid_work,
-    min_gap,
+    orbit_gaps,
     orbit_grid,
+    overlap_work,
     pad_grids,
+    smallest_gap,
     timed_path,
 )
 
@@ -443,28 +445,28 @@ class BoundResult:
     grid_step: float | None = None  # seconds per grid point of the timed term
 
 
-def _overlap_work(o, step: float) -> float:
-    """Sum over windows of (states on a `step` grid) x (windows whose start range meets its) / 2."""
-    if o.num_windows == 0:
-        return 0.0
-    first, last = np.sort(o.start), np.sort(o.latest_start)
-    meets = np.searchsorted(first, o.latest_start, side="right") - np.searchsorted(last, o.start, side="left")
-    return float(np.sum(((o.latest_start - o.start) / step + 1) * meets) / 2)
+def _grid_plan(instances: Sequence[Instance], step: float) -> tuple[int, float] | None:
+    """(block, the largest instance's sweep work) of the batch's time grids on a `step` grid, one
+    orbit_gaps per orbit; the block is the batch's smallest gap. None where some gap is < 1."""
+    gaps = [[orbit_gaps(o, order, step) for o, order in zip(inst.orbits, window_order(inst))] for inst in instances]
+    if any(g is None for per in gaps for g in per):
+        return None
+    block = min((smallest_gap(g) for per in gaps for g in per), default=1)
+    return block, max(sum(grid_work(g, block) for g in per) for per in gaps)
 
 
 def fixed_grid(instances: Sequence[Instance], step: float) -> tuple[float, int]:
     """(step, block) for a grid step the user chose (`jaxsat bound --grid-step`): every gap must be
     >= 1 and the work at most MAX_GRID_WORK per instance, else a FlagError naming the flag."""
-    pairs = [(o, order) for inst in instances for o, order in zip(inst.orbits, window_order(inst))]
-    gaps = [min_gap(o, order, step) for o, order in pairs]
-    if any(x is None for x in gaps):
+    plan = _grid_plan(instances, step)
+    if plan is None:
+        pairs = [(o, order) for inst in instances for o, order in zip(inst.orbits, window_order(inst))]
         shortest = min(float(np.min(np.where(np.eye(len(order), dtype=bool), np.inf,
                                              o.duration[order][:, None] + o.setup_time[np.ix_(order, order)])))
                        for o, order in pairs if len(order) > 1)
         raise FlagError("jaxsat bound", "--grid-step", f"{step:g} s is longer than the shortest observation plus setup "
                         f"({shortest:g} s): choose a finer step")
-    block = min(gaps, default=1)
-    work = max(sum(grid_work(o, order, step, block) for o, order in zip(inst.orbits, window_order(inst))) for inst in instances)
+    block, work = plan
     if work > MAX_GRID_WORK:
         raise FlagError("jaxsat bound", "--grid-step", f"a {step:g} s grid needs {work:.3g} cells per step of one instance "
                         f"(at most {MAX_GRID_WORK:.3g}): choose a coarser step")
@@ -475,21 +477,16 @@ def grid_step(instances: Sequence[Instance]) -> tuple[float, int] | None:
     """(step, block) of the finest of GRID_STEPS whose time grids stay within GRID_WORK on every
     instance, swept in blocks of the batch's smallest gap; None where some observation plus setup
     is shorter than a step or every grid is too large."""
-    orders = [window_order(inst) for inst in instances]
-    pairs = [(o, order) for inst, order_k in zip(instances, orders) for o, order in zip(inst.orbits, order_k)]
     for step in GRID_STEPS:
         # A cheap look first (ONERA's 190 s windows): a window's states times half the windows
         # open beside it, the near steps it surely has, is already past the work; no O(W^2) look.
-        if max(sum(_overlap_work(o, step) for o in inst.orbits) for inst in instances) > GRID_WORK:
+        if max(sum(overlap_work(o, step) for o in inst.orbits) for inst in instances) > GRID_WORK:
             continue
-        gaps = [min_gap(o, order, step) for o, order in pairs]
-        if any(x is None for x in gaps):
+        plan = _grid_plan(instances, step)
+        if plan is None:
             return None  # a gap < 1 here is < 1 on every coarser grid too
-        block = min(gaps, default=1)
-        work = [sum(grid_work(o, order, step, block) for o, order in zip(inst.orbits, order_k))
-                for inst, order_k in zip(instances, orders)]
-        if max(work) <= GRID_WORK:
-            return step, block
+        if plan[1] <= GRID_WORK:
+            return step, plan[0]
     return None
 
 

@@ -66,9 +66,10 @@ class OrbitGrid:
     block: np.ndarray  # [B] int32, 0..B-1 (so does its length: grid points per block)
 
 
-def _gaps(o, order: np.ndarray, step: float) -> tuple[np.ndarray, ...] | None:
-    """(first, last grid point per window, gap [u, v], near [u, v], far [v]) or None if some gap
-    u -> v is < 1 (an observation and its setup shorter than a grid step)."""
+def orbit_gaps(o, order: np.ndarray, step: float) -> tuple[np.ndarray, ...] | None:
+    """(first, last grid point per window, gap [u, v], near [u, v], far [v]) of an orbit (windows
+    in `order`) on a `step` grid, or None if some gap u -> v is < 1 (an observation and its setup
+    shorter than a grid step)."""
     w = len(order)
     start = o.start[order] - o.origin
     latest = o.latest_start[order] - o.origin
@@ -88,25 +89,43 @@ def _gaps(o, order: np.ndarray, step: float) -> tuple[np.ndarray, ...] | None:
 MAX_BLOCK = 64  # grid points per block of the sweep, at most
 
 
-def min_gap(o, order: np.ndarray, step: float) -> int | None:
-    """The smallest gap_uv of the orbit on a `step` grid (None: < 1; MAX_BLOCK: fewer than two windows)."""
-    g = _gaps(o, order, step)
-    if g is None:
-        return None
-    gap = g[2]
-    w = len(order)
+def smallest_gap(gaps: tuple[np.ndarray, ...]) -> int:
+    """The smallest gap_uv of an orbit_gaps result, at most MAX_BLOCK (fewer than two windows:
+    MAX_BLOCK)."""
+    gap = gaps[2]
+    w = gap.shape[0]
     return MAX_BLOCK if w < 2 else int(min(MAX_BLOCK, gap[~np.eye(w, dtype=bool)].min()))
 
 
-def grid_work(o, order: np.ndarray, step: float, block: int) -> float:
-    """The sweep's work for this orbit, block x open windows x near predecessors summed over its
-    blocks (the padded [A, K, B] arrays of one block, as timed_path sees them)."""
-    if len(order) == 0:
+def min_gap(o, order: np.ndarray, step: float) -> int | None:
+    """The smallest gap_uv of the orbit on a `step` grid (None: < 1; MAX_BLOCK: fewer than two windows)."""
+    gaps = orbit_gaps(o, order, step)
+    return None if gaps is None else smallest_gap(gaps)
+
+
+def _opened(first: np.ndarray, last: np.ndarray, block: int) -> list[np.ndarray]:
+    """Per block of `block` grid points, the windows with a state in it."""
+    return [np.flatnonzero((first <= (bl + 1) * block - 1) & (last >= bl * block)) for bl in range(int(last.max()) // block + 1)]
+
+
+def grid_work(gaps: tuple[np.ndarray, ...], block: int) -> float:
+    """The sweep's work for an orbit (its orbit_gaps), block x open windows x near predecessors
+    summed over its blocks (the padded [A, B, K] arrays of one block, as timed_path sees them)."""
+    first, last, _, near, _ = gaps
+    if len(first) == 0:
         return 0.0
-    first, last, _, near, _ = _gaps(o, order, step)
-    blocks = int(last.max()) // block + 1
-    opened = max(int(np.sum((first <= (bl + 1) * block - 1) & (last >= bl * block))) for bl in range(blocks))
-    return float(blocks * block * opened * max(1, int(near.sum(axis=0).max())))
+    opened = _opened(first, last, block)
+    return float(len(opened) * block * max(len(x) for x in opened) * max(1, int(near.sum(axis=0).max())))
+
+
+def overlap_work(o, step: float) -> float:
+    """A cheap floor under an orbit's sweep work (O(W log W), no gaps): over windows, (states on a
+    `step` grid) x (windows whose start range meets its) / 2."""
+    if o.num_windows == 0:
+        return 0.0
+    first, last = np.sort(o.start), np.sort(o.latest_start)
+    meets = np.searchsorted(first, o.latest_start, side="right") - np.searchsorted(last, o.start, side="left")
+    return float(np.sum(((o.latest_start - o.start) / step + 1) * meets) / 2)
 
 
 def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int) -> OrbitGrid:
@@ -124,7 +143,7 @@ def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int) -> Orb
     active = np.full((1, 1), w_pad, np.int32)
     slots = np.arange(1, dtype=np.int32)
     if w > 0:
-        first, last, gap, near, far = _gaps(o, order, step)
+        first, last, gap, near, far = orbit_gaps(o, order, step)
         slew = o.slew_energy[np.ix_(order, order)]
         k = max(1, int(near.sum(axis=0).max()))
         near_idx = np.full((w_pad + 1, k), w_pad, np.int32)
@@ -141,9 +160,8 @@ def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int) -> Orb
         if w > 1:  # (a single window has no predecessor at all)
             far_gap[:w] = far
             far_slew[:w] = np.where(~np.eye(w, dtype=bool), slew, np.inf).min(axis=0)
-        blocks = int(last.max()) // block + 1
-        opened = [np.flatnonzero((first <= (bl + 1) * block - 1) & (last >= bl * block)) for bl in range(blocks)]
-        active = np.full((blocks, max(1, max(len(x) for x in opened))), w_pad, np.int32)
+        opened = _opened(first, last, block)
+        active = np.full((len(opened), max(1, max(len(x) for x in opened))), w_pad, np.int32)
         for bl, vs in enumerate(opened):
             active[bl, : len(vs)] = vs
         slots = np.arange(int((last - first).max()) + 1, dtype=np.int32)

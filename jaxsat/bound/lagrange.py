@@ -574,7 +574,7 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
 
 def compile_in_background(instances: Sequence[Instance], iterations: int, chunk: int) -> Callable[[], tuple | None]:
     """Builds the batch of `lagrangian_bounds(instances, iterations=..., chunk=..., time_limit=...)` and compiles
-    its dual step (one chunk run at neutral prices) in a daemon thread, so that a bound run later
+    its dual step (one chunk run at neutral prices) in a thread, so that a bound run later
     in this process spends its time on steps: the solve pipeline starts it before the search,
     whose cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Returns a
     function that waits for the thread and gives the batch for `lagrangian_bounds(prepared=...)`
@@ -594,7 +594,9 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
         except Exception:  # noqa: BLE001 - a warm-up only; the bound itself reports any error
             pass
 
-    thread = threading.Thread(target=warm, name="jaxsat-bound-compile", daemon=True)
+    # Not a daemon: an interrupted solve exits after the compile instead of tearing the
+    # interpreter down under it (XLA then crashed the exit: SIGSEGV instead of 130).
+    thread = threading.Thread(target=warm, name="jaxsat-bound-compile", daemon=False)
     thread.start()
 
     def ready() -> tuple | None:

@@ -142,8 +142,8 @@ class Solver:
         the same set-up."""
         layout = choose_layout(len(members), self.devices)
         rows = pad_rows(members, layout.padded)
-        problems = stack_problems([pad_instance(instances[i], bucket) for i in rows])
-        keys = jnp.stack([instance_key(self.seed, instances[i].name) for i in rows])
+        problems = layout.place(stack_problems([pad_instance(instances[i], bucket) for i in rows]))
+        keys = layout.place(jnp.stack([instance_key(self.seed, instances[i].name) for i in rows]))
         return (problems, keys, *compiled_search(self.config, problems, keys, layout, self.kernel))
 
     def _finish_bucket(self, results: list, instances, members: list[int], out, bucket, seconds: float, compile_s: float,

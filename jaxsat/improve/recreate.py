@@ -98,9 +98,10 @@ def recreate_pass(
         layout = choose_layout(len(members) * chains, devices)
         rows = pad_rows(list(range(len(members) * chains)), layout.padded)
         owner = [members[r // chains] for r in rows]
-        problems = stack_problems([pad_instance(instances[i], bucket) for i in owner])
-        schedules = jax.tree.map(lambda *x: jnp.asarray(np.stack(x)), *[schedule_arrays(instances[i], starts[i], bucket) for i in owner])
-        keys = jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1 + r % chains) for i, r in zip(owner, rows)])
+        problems = layout.place(stack_problems([pad_instance(instances[i], bucket) for i in owner]))
+        schedules = layout.place(jax.tree.map(lambda *x: np.stack(x), *[schedule_arrays(instances[i], starts[i], bucket) for i in owner]))
+        keys = layout.place(jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1 + r % chains)
+                                       for i, r in zip(owner, rows)]))
         compiled, compile_s = compiled_recreate(problems, schedules, keys, lanes, completion, orbits_per_move, layout, every_orbit)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()

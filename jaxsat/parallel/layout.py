@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 AXIS = "devices"  # the mesh axis; also the collective axis of the lane split
 
@@ -44,6 +44,15 @@ class Layout:
     @property
     def lane_shards(self) -> int:
         return self.devices if self.mode == "lanes" else 1
+
+    def place(self, tree):
+        """`tree`'s [K, ...] arrays put where the layout's executables take them (split on K, or a
+        copy on every device), once. An argument placed elsewhere is moved on every call: a
+        bucket's setup and slew matrices are [K, M, W, W] (830 MB for one ONERA-1000 instance as two
+        chains), which cost ~0.45 s a call where the step itself takes 25 ms."""
+        if self.mode == "single":
+            return jax.tree.map(jnp.asarray, tree)
+        return jax.device_put(tree, NamedSharding(self.mesh, self.batch_spec))
 
 
 def choose_layout(instances: int, devices: int) -> Layout:

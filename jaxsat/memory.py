@@ -46,11 +46,13 @@ def search_bytes(shape: tuple[int, int, int], batch: int, simulations: int, batc
 
 def recreate_bytes(shape: tuple[int, int, int], batch: int, lanes: int, orbits_per_move: int) -> int:
     """Estimated bytes of one recreate pass over `batch` problems of bucket `shape`: per lane and
-    orbit of a move, the outside failure products [M, N] and the gap's carry ([W] used and
-    segment, [N] failure products); per instance the problem, two schedules and the timeline."""
+    orbit of a move, the gap's candidates and carry ([W] windows, segment and their fields, [N]
+    failure products), and for a second orbit the outside failure products [M, N] (the first
+    orbit's are shared by the lanes); per instance the problem, two schedules and the timeline
+    with those shared products."""
     m, w, n = shape
-    lanes_bytes = lanes * orbits_per_move * 4 * (m * n + 3 * w + 2 * n + 16)
-    return batch * (problem_bytes(shape) + 4 * m * (8 * w + n) + lanes_bytes)
+    lanes_bytes = lanes * 4 * (orbits_per_move * (12 * w + 2 * n + 16) + (orbits_per_move - 1) * m * n)
+    return batch * (problem_bytes(shape) + 4 * m * (8 * w + 2 * n) + lanes_bytes)
 
 
 def estimate(instances: Sequence[Instance], settings: Settings) -> tuple[int, str]:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from .core.recreate import COMPLETIONS
+from .core.recreate import COMPLETIONS, EVERY_WINDOW
 from .core.rollout import POLICIES
 from .core.search import SearchConfig
 from .core.variants import VARIANTS
@@ -104,6 +104,9 @@ class Settings:
     recreate_every_orbit: bool = _setting(False, Rule(bool, help=(
         "recreate pass: where lanes improve several orbits in one step, apply the best move of each at once "
         "(kept when the combination, re-valued, beats the best single move)")))
+    recreate_reach: int = _setting(EVERY_WINDOW, Rule(int, minimum=1, maximum=EVERY_WINDOW, help=(
+        "recreate pass: candidate windows per gap, the ones that can open first after it (fewer: cheaper "
+        "lanes, shorter ruins; at least the orbit's windows, as the default: every window)")))
     recreate_tolerance: float = _setting(0.01, Rule(float, minimum=0, limit=1, limit_text="1 (exclusive)", help=(
         "the recreate pass may walk to schedules within this share of its best value to leave a local optimum; "
         "the share cools linearly to 0 over the pass")))

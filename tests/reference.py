@@ -135,14 +135,21 @@ def plain_greedy_windows(inst: Instance) -> list[list[int]]:
         options[k] = options_of(k)
 
 
-def plain_recreate(problem, seq: list[list[int]], k: int, cut: int, resume: int, scores: np.ndarray, greedy: bool) -> list[int]:
+def plain_recreate(problem, seq: list[list[int]], k: int, cut: int, resume: int, scores: np.ndarray, greedy: bool,
+                   reach: int | None = None) -> tuple[list[int], int]:
     """The windows `core.recreate.recreate` puts between positions cut and resume of orbit k, by a
     plain loop over the padded NumPy arrays of `problem` (float32 arithmetic in the kernel's order).
 
-    scores[t] ([W + 1] uint32): the random stream's scores at step t. A fitting window is a
-    candidate when its score's top bit is set (`greedy`: always); the densest candidate is taken
-    (ties within the kernel's 2^-11 relative band: the higher index); with none, the fitting window
-    of the highest score; with no fitting window the gap is closed."""
+    scores[t] ([W + 1] uint32): the random stream's scores at step t, by window id. A fitting window
+    is a candidate when its score's top bit is set (`greedy`: always); the densest candidate is
+    taken (ties within the kernel's 2^-11 relative band: the later in the candidate list); with
+    none, the fitting window of the highest score; with no fitting window the gap is closed.
+
+    With `reach` < W only `reach` windows are offered: those from the first, in order of earliest
+    start (padding last, ties by id), that starts no earlier than the head's end minus the orbit's
+    longest latest - start (or the last `reach`); the slice then ends before the first observation
+    outside them. The gap ends, setup to the tail included, by the tail's slack (its latest start
+    that keeps the rest of the tail feasible). Returns (the windows put in, the slice's end)."""
     f = np.float32
     row = seq[k]
     w = problem["task"].shape[1]
@@ -164,11 +171,28 @@ def plain_recreate(problem, seq: list[list[int]], k: int, cut: int, resume: int,
         memory_sum.append(f(memory_sum[-1] + problem["memory_need"][k, j]))
         energy_sum.append(f(f(energy_sum[-1] + problem["energy_need"][k, j]) + slew))
         last = j
+    time = finishes[cut - 1] if cut else f(0)
+    order = list(range(w))
+    if reach is not None and reach < w:
+        valid = problem["latest"][k] != -np.inf
+        key = np.where(valid, problem["start"][k], np.float32(np.inf)).astype(f)
+        ranked = sorted(range(w), key=lambda j: (key[j], j))
+        opening = max([f(problem["latest"][k, j] - problem["start"][k, j]) for j in range(w) if valid[j]], default=f(0))
+        lo = sum(1 for j in ranked if key[j] < f(time - opening))
+        lo = min(max(lo, 0), w - reach)
+        order = ranked[lo: lo + reach]
+        outside = [t for t in range(cut, len(row)) if row[t] not in order]
+        resume = min([resume] + outside[:1])
     head, tail = row[:cut], row[resume:]
     last = head[-1] if head else None
-    time = finishes[cut - 1] if head else f(0)
     memory, energy = memory_sum[cut], energy_sum[cut]
-    tail_begin = begins[resume] if tail else np.inf
+    # The tail's slack: the latest start of its first observation that keeps the rest feasible.
+    slack = np.inf
+    for t in range(len(row) - 1, resume - 1, -1):
+        j = row[t]
+        bound = f(f(slack - problem["duration"][k, j]) - problem["setup"][k, j, row[t + 1]]) if t + 1 < len(row) else np.inf
+        slack = min(problem["latest"][k, j], bound)
+    tail_begin = slack if tail else np.inf
     tail_memory = f(memory_sum[len(row)] - memory_sum[resume])
     tail_energy = f(f(energy_sum[len(row)] - energy_sum[resume]) - (slew_in[resume] if tail else f(0)))
     fail = np.ones(problem["profit"].shape[0])
@@ -177,9 +201,12 @@ def plain_recreate(problem, seq: list[list[int]], k: int, cut: int, resume: int,
             fail[problem["task"][o, j]] *= 1.0 - float(problem["p"][o, j])
     used = set(head + tail)
     out = []
+    def packed(t, position, j):
+        return (int(scores[t, j]) & ~0xFFF) | position
+
     for t in range(w + 1):
         fitting, best, best_key = [], None, None
-        for j in range(w):
+        for position, j in enumerate(order):
             if j in used or problem["latest"][k, j] == -np.inf:
                 continue
             begin, slew = step(last, time, j)
@@ -192,18 +219,18 @@ def plain_recreate(problem, seq: list[list[int]], k: int, cut: int, resume: int,
                     <= problem["energy_capacity"][k])
             if not fits:
                 continue
-            fitting.append(j)
+            fitting.append((position, j))
             if not (greedy or scores[t, j] >> 31):
                 continue
             now = time if last is not None else f(0)
             task = problem["task"][k, j]
             density = f(f(f(problem["profit"][task]) * f(fail[task])) * problem["p"][k, j]) / max(f(finish - now), f(1e-3))
-            key = (int(np.float32(density).view(np.uint32)) & ~0xFFF) | j
+            key = (int(np.float32(density).view(np.uint32)) & ~0xFFF) | position
             if best_key is None or key > best_key:
                 best, best_key = j, key
         if not fitting:
-            return out
-        j = best if best is not None else max(fitting, key=lambda i: scores[t, i])
+            return out, resume
+        j = best if best is not None else max(fitting, key=lambda c: packed(t, *c))[1]
         begin, slew = step(last, time, j)
         time = f(begin + problem["duration"][k, j])
         memory = f(memory + problem["memory_need"][k, j])
@@ -212,4 +239,4 @@ def plain_recreate(problem, seq: list[list[int]], k: int, cut: int, resume: int,
         used.add(j)
         last = j
         out.append(j)
-    return out
+    return out, resume

@@ -39,11 +39,13 @@ def _arrays(inst, windows):
 
 
 _timeline = jax.jit(rc.timeline)
-_candidates = {(c, d): jax.jit(lambda p, s, line, keys, c=c, d=d: rc.candidates(p, s, line, keys, c, d))
-               for c in rc.COMPLETIONS for d in (1, 2)}
+REACHES = (128, 3)  # every window of the tiny orbits, and 3 of their 8: the candidate slice and the clipped ruin
+_candidates = {(c, d, r): jax.jit(lambda p, s, line, keys, c=c, d=d, r=r: rc.candidates(p, rc.window_order(p), s, line, keys, c, d, r))
+               for c in rc.COMPLETIONS for d in (1, 2) for r in REACHES}
 
 
 def test_timeline_is_the_float64_replay(cases):
+    slacked = 0
     for inst, windows in cases:
         problem, schedule = _arrays(inst, windows)
         line = jax.tree.map(np.asarray, _timeline(problem, schedule))
@@ -54,44 +56,65 @@ def test_timeline_is_the_float64_replay(cases):
             np.testing.assert_allclose(line.begin[k, : len(seq)], [s - orbit.origin for _, s in kept], atol=1e-4)
             assert line.memory[k, len(seq)] == pytest.approx(report.memory_used[k], abs=1e-4)
             assert line.energy[k, len(seq)] == pytest.approx(report.energy_used[k], abs=1e-4)
+            # The slack: observation t started as late as it says, the rest replayed at earliest
+            # starts, every later start is within its window; and no later start of t is.
+            local_latest = orbit.latest_start - orbit.origin
+            for t, j in enumerate(seq):
+                assert line.begin[k, t] <= line.slack[k, t] + 1e-4 <= local_latest[j] + 2e-4
+                for late, feasible in ((float(line.slack[k, t]), True), (float(line.slack[k, t]) + 1e-2, False)):
+                    ready, ok = late + orbit.duration[j], late <= local_latest[j] + 1e-4
+                    for a, b in zip(seq[t:], seq[t + 1:]):
+                        begin = max(orbit.start[b] - orbit.origin, ready + orbit.setup_time[a, b])
+                        ok &= begin <= local_latest[b] + 1e-4
+                        ready = begin + orbit.duration[b]
+                    assert ok == feasible, (inst.name, k, t, late)
+            slacked += len(seq)
         assert float(rc.schedule_value(problem, line)) == pytest.approx(expected_value(inst, windows), rel=1e-5)
+    assert slacked > 50  # observations checked (88)
 
 
-def _lanes(inst, windows, completion, lanes=16, seed=0, orbits_per_move=1):
+def _lanes(inst, windows, completion, lanes=16, seed=0, orbits_per_move=1, reach=REACHES[0]):
     problem, schedule = _arrays(inst, windows)
     keys = jax.random.split(jax.random.PRNGKey(seed), lanes)
-    found = jax.tree.map(np.asarray, _candidates[completion, orbits_per_move](problem, schedule, _timeline(problem, schedule), keys))
+    found = jax.tree.map(np.asarray, _candidates[completion, orbits_per_move, reach](problem, schedule, _timeline(problem, schedule), keys))
     return problem, schedule, keys, found
 
 
+@pytest.mark.parametrize("reach", REACHES)
 @pytest.mark.parametrize("completion", rc.COMPLETIONS)
-def test_each_move_equals_the_plain_reference(cases, completion):
+def test_each_move_equals_the_plain_reference(cases, completion, reach):
     w = SHAPE[1]
-    compared = 0
+    compared = clipped = 0
     for case, (inst, windows) in enumerate(cases):
-        problem, _, keys, found = _lanes(inst, windows, completion, seed=case)
+        problem, schedule, keys, found = _lanes(inst, windows, completion, seed=case, reach=reach)
         padded = jax.tree.map(np.asarray, pad_instance(inst, SHAPE))
         seq = [list(s) for s in windows] + [[] for _ in range(SHAPE[0] - inst.num_orbits)]
         for lane, key in enumerate(keys):
-            k_roll = jax.random.split(key, 3)[1]  # candidates' key layout for one orbit per move
+            k_move, k_roll = jax.random.split(key, 3)[2], jax.random.split(key, 3)[1]  # candidates' key layout
+            sampled = rc.sample_move(problem, schedule, k_move)
             seed = rollout_seed(k_roll)
-            scores = np.asarray(action_scores(seed, jnp.arange(w + 1), w + 1))
+            scores = np.asarray(action_scores(seed, jnp.arange(w + 1), w + 1))  # by window id
             move = found.move
             k, cut, resume = int(move.orbit[lane, 0]), int(move.cut[lane, 0]), int(move.resume[lane, 0])
-            assert 0 <= k < inst.num_orbits and 0 <= cut <= resume <= len(seq[k])
-            want = plain_recreate(padded, seq, k, cut, resume, scores, completion == "greedy")
+            assert (k, cut) == (int(sampled.orbit), int(sampled.cut))
+            assert 0 <= k < inst.num_orbits and 0 <= cut <= resume <= int(sampled.resume) <= len(seq[k])
+            want, want_resume = plain_recreate(padded, seq, k, cut, int(sampled.resume), scores, completion == "greedy", reach)
+            assert resume == want_resume, (inst.name, lane)
             count = int(found.count[lane, 0])
             assert found.segment[lane, 0, :count].tolist() == want, (inst.name, lane, k, cut, resume)
             assert (found.segment[lane, 0, count:] == -1).all()
             compared += 1
+            clipped += resume < int(sampled.resume)
     assert compared == 16 * len(cases)
+    assert clipped >= 5 if reach < w else clipped == 0  # a short reach does end slices early (measured: 9 of 640 lanes)
 
 
-@pytest.mark.parametrize("orbits_per_move", [1, 2])
-def test_every_candidate_is_feasible_and_valued_as_the_checker_does(cases, orbits_per_move):
+@pytest.mark.parametrize("orbits_per_move,reach", [(1, REACHES[0]), (2, REACHES[0]), (1, REACHES[1])])
+def test_every_candidate_is_feasible_and_valued_as_the_checker_does(cases, orbits_per_move, reach):
     moved = 0
     for case, (inst, windows) in enumerate(cases):
-        problem, schedule, _, found = _lanes(inst, windows, "random", lanes=32, seed=100 + case, orbits_per_move=orbits_per_move)
+        problem, schedule, _, found = _lanes(inst, windows, "random", lanes=32, seed=100 + case, orbits_per_move=orbits_per_move,
+                                             reach=reach)
         if orbits_per_move == 2:
             orbits = found.move.orbit
             assert ((orbits[:, 0] != orbits[:, 1]) == (inst.num_orbits > 1)).all()
@@ -107,7 +130,7 @@ def test_every_candidate_is_feasible_and_valued_as_the_checker_does(cases, orbit
             assert check_schedule(inst, checked_document(inst, plan, {})[0]).feasible
             assert float(pick.value) == pytest.approx(expected_value(inst, proposed), rel=1e-5, abs=1e-5)
             moved += proposed != windows
-    assert moved > 100  # the moves do change schedules
+    assert moved > (100 if reach >= SHAPE[1] else 50)  # the moves do change schedules (3 windows a gap: 100 of 1280)
 
 
 def test_every_orbit_combination_applies_each_orbits_best_improving_lane(cases):

@@ -6,12 +6,16 @@ A schedule holds, per orbit, the observed windows in execution order. One move o
   3. recreate: from the end of the head, a randomised density completion (the rollout policy of
      `rollout.py`, same random stream) fills the gap with windows that still connect to the tail:
      a window is legal when it fits the orbit's memory and energy with the tail's usage reserved,
-     and ends, plus the setup to the tail's first window, before that window's start;
+     and ends, plus the setup to the tail's first window, by that window's slack (the latest start
+     that keeps the rest of the tail feasible: an agile tail is pushed later);
   4. the lane's value is the whole schedule's expected profit with orbit k so rebuilt (the other
      orbits' failure products enter the density priority, so a task already seen elsewhere is
      worth less here: redundancy is placed where it pays).
 B lanes are one vectorised batch (`candidates`; with `orbits_per_move` 2 a second orbit is rebuilt
-after the first). `improve_step` applies the best lane if it raises the value, else a random lane
+after the first). With `reach` R < W a gap is refilled from the R windows of the orbit that can
+open first after the head (`window_order`, `reach_from`), and the slice ends before the first
+observation outside them (`within_reach`), so a lane costs R, not W, per window put in; the
+default is every window (R >= W: the measured ONERA and 15-300 runs were no better with 128). `improve_step` applies the best lane if it raises the value, else a random lane
 that stays within a tolerance of the best value (record-to-record travel; `improve_steps` cools the
 tolerance linearly to 0 over the planned steps), and keeps the best schedule seen apart.
 
@@ -31,11 +35,12 @@ import chex
 import jax
 import jax.numpy as jnp
 
-from ..problem import Problem
+from ..problem import MAX_ACTIONS, Problem
 from .arrays import array_dataclass
-from .rollout import action_scores, choose_by_policy, rollout_seed, window_priority
+from .rollout import choose_by_policy, density, rollout_seed, scores_of
 
 SMALL_SPAN = 3  # half the moves ruin at most this many observations (fine moves), half any slice
+EVERY_WINDOW = MAX_ACTIONS  # a `reach` no orbit has: every window is a candidate for every gap
 
 
 @array_dataclass
@@ -59,7 +64,20 @@ class Timeline:
     memory: chex.Array  # [M, W + 1] float32, memory used by positions < t (t <= length: the running sum)
     energy: chex.Array  # [M, W + 1] float32, energy used by positions < t, slews included
     slew_in: chex.Array  # [M, W] float32, slew energy into each position from the one before
+    slack: chex.Array  # [M, W] float32, the latest start of each position that keeps every later one feasible
     fail: chex.Array  # [M, N] float32, per orbit and task, prod of (1 - p) over its observations
+
+
+@array_dataclass
+class WindowOrder:
+    """Each orbit's windows by earliest start (`window_order`): a gap is refilled from the `reach`
+    windows that can open in it, not from all W (ONERA-1000 pads 680 per orbit)."""
+
+    order: chex.Array  # [M, W] int32, window ids by (earliest start, id), padded windows last
+    rank: chex.Array  # [M, W] int32, each window's position in `order`
+    start: chex.Array  # [M, W] float32, the starts in that order, +inf for padding
+    opening: chex.Array  # [M] float32, the orbit's longest latest - start: a window that starts
+    # before t - opening cannot begin at t or later
 
 
 @array_dataclass
@@ -69,6 +87,10 @@ class Move:
     orbit: chex.Array  # [] int32
     cut: chex.Array  # [] int32
     resume: chex.Array  # [] int32, cut <= resume <= length[orbit]
+
+    if TYPE_CHECKING:
+
+        def replace(self, **changes) -> Move: ...
 
 
 @array_dataclass
@@ -116,34 +138,56 @@ def observed_failure(problem: Problem, k, windows: chex.Array, mask: chex.Array,
     return base.at[problem.task[k, safe]].multiply(jnp.where(mask, 1.0 - problem.p[k, safe], 1.0))
 
 
-def orbit_timeline(problem: Problem, k, seq: chex.Array, length: chex.Array):
-    """Orbit k's (begin [W], finish [W], memory [W + 1], energy [W + 1], slew_in [W], fail [N])."""
+def orbit_timeline(problem: Problem, k, seq: chex.Array, length: chex.Array, steps=None):
+    """Orbit k's (begin [W], finish [W], memory [W + 1], energy [W + 1], slew_in [W], fail [N],
+    slack [W]). `steps` ([] int32, >= length): positions replayed; the rest of begin, finish,
+    slew_in, slack stay 0 and memory, energy hold the running sum. The replay is serial, so
+    `timeline` runs it for the longest sequence (~50 of ONERA-1000's 680 padded positions), not W.
 
-    def body(carry, t):
-        last, ready, memory, energy = carry
+    slack[t] = min(latest start of t, slack[t + 1] - duration of t - setup t -> t + 1), the last
+    observation's own latest start: any start of t up to it leaves a feasible start for every
+    later observation (earliest-start replay), so a refill may push the tail of an agile orbit
+    later instead of ending before the tail's current start."""
+    w = seq.shape[0]
+
+    def body(t, carry):
+        last, ready, memory, energy, out = carry
         j = jnp.maximum(seq[t], 0)
         has_last = last >= 0
         setup = jnp.where(has_last, problem.setup[k, jnp.maximum(last, 0), j], 0.0)
         slew = jnp.where(has_last, problem.slew[k, jnp.maximum(last, 0), j], 0.0)
         begin = jnp.maximum(problem.start[k, j], jnp.where(has_last, ready + setup, -jnp.inf))
         finish = begin + problem.duration[k, j]
+        out = jax.tree.map(lambda buf, x: buf.at[t].set(x), out, (begin, finish, memory, energy, slew))
         after = (j, finish, memory + problem.memory_need[k, j], energy + problem.energy_need[k, j] + slew)
-        carry_out = jax.tree.map(lambda new, old: jnp.where(t < length, new, old), after, carry)
-        return carry_out, (begin, finish, memory, energy, slew)
+        return (*jax.tree.map(lambda new, old: jnp.where(t < length, new, old), after, (last, ready, memory, energy)), out)
 
-    start = (jnp.int32(-1), jnp.float32(0.0), jnp.float32(0.0), jnp.float32(0.0))
-    (_, _, memory, energy), (begin, finish, mem_before, energy_before, slew) = jax.lax.scan(body, start, jnp.arange(seq.shape[0]))
-    valid = jnp.arange(seq.shape[0]) < length
+    zeros = jnp.zeros(w, jnp.float32)
+    start = (jnp.int32(-1), jnp.float32(0.0), jnp.float32(0.0), jnp.float32(0.0), (zeros,) * 5)
+    last_t = w if steps is None else jnp.minimum(steps, w)
+    _, _, memory, energy, (begin, finish, mem_before, energy_before, slew) = jax.lax.fori_loop(0, last_t, body, start)
+    valid = jnp.arange(w) < length
+
+    def back(i, slack):
+        t = last_t - 1 - i
+        j, after = jnp.maximum(seq[t], 0), jnp.maximum(seq[jnp.minimum(t + 1, w - 1)], 0)
+        bound = jnp.where(t + 1 < length, slack[jnp.minimum(t + 1, w - 1)] - problem.duration[k, j] - problem.setup[k, j, after], jnp.inf)
+        return slack.at[t].set(jnp.where(t < length, jnp.minimum(problem.latest[k, j], bound), 0.0))
+
+    slack = jax.lax.fori_loop(0, last_t, back, zeros)
+    # Past `length` the sums stay at the orbit's total, as the running sum of a full replay.
+    mem_before = jnp.where(valid, mem_before, memory)
+    energy_before = jnp.where(valid, energy_before, energy)
     n = problem.profit.shape[0]
     fail = observed_failure(problem, k, seq, valid, jnp.ones(n, jnp.float32))
-    return begin, finish, jnp.append(mem_before, memory), jnp.append(energy_before, energy), slew, fail
+    return begin, finish, jnp.append(mem_before, memory), jnp.append(energy_before, energy), slew, fail, slack
 
 
 def timeline(problem: Problem, schedule: Schedule) -> Timeline:
     m = schedule.seq.shape[0]
-    begin, finish, memory, energy, slew_in, fail = jax.vmap(orbit_timeline, in_axes=(None, 0, 0, 0))(
-        problem, jnp.arange(m), schedule.seq, schedule.length)
-    return Timeline(begin=begin, finish=finish, memory=memory, energy=energy, slew_in=slew_in, fail=fail)
+    begin, finish, memory, energy, slew_in, fail, slack = jax.vmap(orbit_timeline, in_axes=(None, 0, 0, 0, None))(
+        problem, jnp.arange(m), schedule.seq, schedule.length, jnp.max(schedule.length))
+    return Timeline(begin=begin, finish=finish, memory=memory, energy=energy, slew_in=slew_in, fail=fail, slack=slack)
 
 
 def schedule_value(problem: Problem, line: Timeline) -> chex.Array:
@@ -177,87 +221,137 @@ def sample_move(problem: Problem, schedule: Schedule, key: chex.PRNGKey, other_t
     return Move(orbit=k.astype(jnp.int32), cut=cut.astype(jnp.int32), resume=(cut + span).astype(jnp.int32))
 
 
+def window_order(problem: Problem) -> WindowOrder:
+    valid = problem.latest > -jnp.inf
+    key = jnp.where(valid, problem.start, jnp.inf)
+    order = jnp.argsort(key, axis=-1, stable=True).astype(jnp.int32)
+    rank = jnp.argsort(order, axis=-1).astype(jnp.int32)
+    opening = jnp.max(jnp.where(valid, problem.latest - problem.start, 0.0), axis=-1)
+    return WindowOrder(order=order, rank=rank, start=jnp.take_along_axis(key, order, axis=-1), opening=opening)
+
+
+def reach_from(order: WindowOrder, k, head_time, reach: int) -> chex.Array:
+    """[] int32: where orbit k's `reach` candidate windows begin in `order` for a gap that opens at
+    `head_time`: the first window that may still begin then (or the last `reach`)."""
+    w = order.order.shape[1]
+    lo = jnp.searchsorted(order.start[k], head_time - order.opening[k], side="left")
+    return jnp.clip(lo, 0, w - reach).astype(jnp.int32)
+
+
+def head_finish(line: Timeline, k, cut) -> chex.Array:
+    """[]: when the observation before position `cut` of orbit k ends (0 with none: orbit-local)."""
+    return jnp.where(cut > 0, line.finish[k, jnp.maximum(cut - 1, 0)], 0.0)
+
+
+def within_reach(problem: Problem, order: WindowOrder, schedule: Schedule, line: Timeline, move: Move, reach: int) -> Move:
+    """`move` with its slice ended before the first observation outside the gap's `reach`
+    candidate windows: a ruined observation can always be put back."""
+    w = problem.task.shape[1]
+    reach = min(reach, w)
+    k, seq, length = move.orbit, schedule.seq[move.orbit], schedule.length[move.orbit]
+    lo = reach_from(order, k, head_finish(line, k, move.cut), reach)
+    pos = jnp.arange(w)
+    rank = order.rank[k, jnp.maximum(seq, 0)]
+    outside = ((rank < lo) | (rank >= lo + reach)) & (pos >= move.cut) & (pos < length)
+    return move.replace(resume=jnp.minimum(move.resume, jnp.min(jnp.where(outside, pos, length))).astype(jnp.int32))
+
+
 COMPLETIONS = ("random", "greedy")
 
 
-def recreate(problem: Problem, schedule: Schedule, line: Timeline, outside: chex.Array, move: Move, key: chex.PRNGKey,
-             completion: str = "random") -> Refill:
-    """One lane: ruin `move`'s slice and refill the gap (module doc). `completion` (static):
-    "random", the density rollout policy (each fitting window a candidate with probability 1/2,
-    the densest candidate taken); "greedy", its deterministic counterpart (the densest fitting
-    window, always), for the ablation: then lanes differ only by their move."""
+def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Timeline, outside: chex.Array, move: Move,
+             key: chex.PRNGKey, completion: str = "random", reach: int = EVERY_WINDOW) -> Refill:
+    """One lane: ruin `move`'s slice (already `within_reach`) and refill the gap (module doc) from
+    the `reach` (static) windows of orbit k that can open in it (`reach_from`). `completion`
+    (static): "random", the density rollout policy (each fitting window a candidate with
+    probability 1/2, the densest candidate taken); "greedy", its deterministic counterpart (the
+    densest fitting window, always), for the ablation: then lanes differ only by their move.
+
+    Each window's task is its own in the orbit, so putting a window in changes the failure product
+    of no other candidate: the loop works on [reach] vectors, and the [N] products are updated
+    once, at the end."""
     w = problem.task.shape[1]
+    g = min(reach, w)
     k, cut, resume = move.orbit, move.cut, move.resume
     seq, length = schedule.seq[k], schedule.length[k]
-    pos = jnp.arange(w)
     head_last = jnp.where(cut > 0, seq[jnp.maximum(cut - 1, 0)], -1)
+    head_time = head_finish(line, k, cut)
     has_tail = resume < length
     first = jnp.maximum(seq[jnp.minimum(resume, w - 1)], 0)
-    tail_begin = jnp.where(has_tail, line.begin[k, jnp.minimum(resume, w - 1)], jnp.inf)
+    # The gap must end (setup to the tail included) by the tail's slack: the tail may start later.
+    tail_begin = jnp.where(has_tail, line.slack[k, jnp.minimum(resume, w - 1)], jnp.inf)
     tail_memory = line.memory[k, length] - line.memory[k, resume]
     # The tail's slew from its old predecessor is replaced by the one from the last window put in.
     tail_energy = line.energy[k, length] - line.energy[k, resume] - jnp.where(has_tail, line.slew_in[k, jnp.minimum(resume, w - 1)], 0.0)
+    pos = jnp.arange(w)
     keep = (pos < cut) | ((pos >= resume) & (pos < length))
-    safe = jnp.maximum(seq, 0)
-    used = jnp.zeros(w, bool).at[safe].max(keep)
+    used = jnp.zeros(w, bool).at[jnp.maximum(seq, 0)].max(keep)
     kept_fail = observed_failure(problem, k, seq, keep, jnp.ones_like(outside[0]))
-    into_tail_setup = jnp.where(has_tail, problem.setup[k, :, first], 0.0)  # [W]: setup from each window to the tail
-    into_tail_slew = jnp.where(has_tail, problem.slew[k, :, first], 0.0)
-    seed = rollout_seed(key)
 
-    def legal_and_begin(last, time, memory, energy, used):
-        has_last = last >= 0
-        row = jnp.maximum(last, 0)
-        slew = jnp.where(has_last, problem.slew[k, row], 0.0)
-        begin = jnp.maximum(problem.start[k], jnp.where(has_last, time + problem.setup[k, row], -jnp.inf))
-        finish = begin + problem.duration[k]
-        fits = (
-            ~used
-            & (begin <= problem.latest[k])
-            & (finish + into_tail_setup <= tail_begin)
-            & (memory + problem.memory_need[k] + tail_memory <= problem.memory_capacity[k])
-            & (energy + problem.energy_need[k] + slew + into_tail_slew + tail_energy <= problem.energy_capacity[k])
-        )
-        return fits, begin, finish, slew
+    # The candidates, gathered once: window ids [G] and everything the loop reads of them.
+    if g == w:  # every window: in id order, read by row slices (cheaper than gathers)
+        cand = jnp.arange(w, dtype=jnp.int32)
+    else:
+        cand = jax.lax.dynamic_slice(order.order[k], (reach_from(order, k, head_time, g),), (g,))
+    task = problem.task[k, cand]
+    start, latest, duration = problem.start[k, cand], problem.latest[k, cand], problem.duration[k, cand]
+    memory_need, energy_need, p = problem.memory_need[k, cand], problem.energy_need[k, cand], problem.p[k, cand]
+    profit, fail = problem.profit[task], (outside[k] * kept_fail)[task]
+    into_tail_setup = jnp.where(has_tail, problem.setup[k, cand, first], 0.0)
+    into_tail_slew = jnp.where(has_tail, problem.slew[k, cand, first], 0.0)
+    ids = jnp.append(cand, w)  # "close the gap" draws the id W, as the end action does in a rollout
+    seed = rollout_seed(key)
+    slot = jnp.arange(g)
 
     def body(carry):
-        t, last, time, memory, energy, used, fail, segment, _ = carry
-        fits, begin, finish, slew = legal_and_begin(last, time, memory, energy, used)
-        now = jnp.where(last >= 0, time, 0.0)
-        priority = window_priority("density", problem, k, fail[problem.task[k]], finish, now, memory, energy, slew)
+        t, last, time, memory, energy, taken, segment, _ = carry
+        has_last = last >= 0
+        row = jnp.maximum(last, 0)
+        setup_row, slew_row = (problem.setup[k, row], problem.slew[k, row]) if g == w else (problem.setup[k, row, cand],
+                                                                                             problem.slew[k, row, cand])
+        slew = jnp.where(has_last, slew_row, 0.0)
+        begin = jnp.maximum(start, jnp.where(has_last, time + setup_row, -jnp.inf))
+        finish = begin + duration
+        fits = (
+            ~taken
+            & (begin <= latest)
+            & (finish + into_tail_setup <= tail_begin)
+            & (memory + memory_need + tail_memory <= problem.memory_capacity[k])
+            & (energy + energy_need + slew + into_tail_slew + tail_energy <= problem.energy_capacity[k])
+        )
+        priority = density(profit, fail, p, finish, jnp.where(has_last, time, 0.0))
         legal = jnp.append(fits, ~jnp.any(fits))
-        scores = action_scores(seed, t, w + 1)
+        scores = scores_of(seed, t, ids)
         if completion == "greedy":  # the top bit set: every fitting window is a candidate
             scores = scores | jnp.uint32(1 << 31)
         a = choose_by_policy("density", legal, scores, priority)
-        go = a < w
-        j = jnp.minimum(a, w - 1)
-        hit = jnp.arange(fail.shape[0]) == problem.task[k, j]
+        go = a < g
+        c = jnp.minimum(a, g - 1)
         return (
             t + go.astype(jnp.int32),
-            jnp.where(go, j, last),
-            jnp.where(go, finish[j], time),
-            jnp.where(go, memory + problem.memory_need[k, j], memory),
-            jnp.where(go, energy + problem.energy_need[k, j] + slew[j], energy),
-            used | (go & (pos == j)),
-            jnp.where(go & hit, fail * (1.0 - problem.p[k, j]), fail),
-            jnp.where(go & (pos == t), j, segment),
+            jnp.where(go, cand[c], last),
+            jnp.where(go, finish[c], time),
+            jnp.where(go, memory + memory_need[c], memory),
+            jnp.where(go, energy + energy_need[c] + slew[c], energy),
+            taken | (go & (slot == c)),
+            jnp.where(go & (pos == t), cand[c], segment),
             go,
         )
 
-    head_time = jnp.where(cut > 0, line.finish[k, jnp.maximum(cut - 1, 0)], 0.0)
-    start = (jnp.int32(0), head_last.astype(jnp.int32), head_time, line.memory[k, cut], line.energy[k, cut], used,
-             outside[k] * kept_fail, jnp.full(w, -1, jnp.int32), jnp.bool_(True))
-    count, *_, fail, segment, _ = jax.lax.while_loop(lambda c: c[-1], body, start)
+    start_carry = (jnp.int32(0), head_last.astype(jnp.int32), head_time, line.memory[k, cut], line.energy[k, cut], used[cand],
+                   jnp.full(w, -1, jnp.int32), jnp.bool_(True))
+    count, *_, segment, _ = jax.lax.while_loop(lambda c: c[-1], body, start_carry)
     orbit_fail = observed_failure(problem, k, segment, segment >= 0, kept_fail)
-    return Refill(value=jnp.sum(problem.profit * (1.0 - fail)), segment=segment, count=count, orbit_fail=orbit_fail)
+    return Refill(value=jnp.sum(problem.profit * (1.0 - outside[k] * orbit_fail)), segment=segment, count=count, orbit_fail=orbit_fail)
 
 
-def candidates(problem: Problem, schedule: Schedule, line: Timeline, keys: chex.Array, completion: str = "random",
-               orbits_per_move: int = 1) -> Candidate:
+def candidates(problem: Problem, order: WindowOrder, schedule: Schedule, line: Timeline, keys: chex.Array,
+               completion: str = "random", orbits_per_move: int = 1, reach: int = EVERY_WINDOW) -> Candidate:
     """[B] lanes (lane keys [B, 2]), each a move over `orbits_per_move` (static, 1 or 2) distinct
     orbits: the second is recreated after the first, seeing its new failure products, so a task can
-    leave one orbit for another in one move. Every field gains a leading [B]."""
+    leave one orbit for another in one move. `reach` (static): candidate windows per gap
+    (`recreate`). Every field gains a leading [B]."""
+    outside = outside_failure(line.fail)  # every lane's first move sees the same other orbits
 
     def lane(key):
         keys = jax.random.split(key, 2 * orbits_per_move + 1)
@@ -265,7 +359,9 @@ def candidates(problem: Problem, schedule: Schedule, line: Timeline, keys: chex.
         first = sample_move(problem, schedule, keys[-1])
         for d in range(orbits_per_move):
             move = first if d == 0 else sample_move(problem, schedule, keys[2 * d], other_than=first.orbit)
-            refill = recreate(problem, schedule, line, outside_failure(rows), move, keys[2 * d + 1], completion)
+            move = within_reach(problem, order, schedule, line, move, reach)
+            refill = recreate(problem, order, schedule, line, outside if d == 0 else outside_failure(rows), move,
+                              keys[2 * d + 1], completion, reach)
             rows = rows.at[move.orbit].set(refill.orbit_fail)
             refills.append(refill)
             moves.append(move)
@@ -334,17 +430,18 @@ def init_improve(problem: Problem, schedule: Schedule, tolerance=0.0) -> Improve
 
 
 def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes: int, evaluate, cooling=1.0,
-                 every_orbit: bool = False) -> ImproveState:
+                 every_orbit: bool = False, order: WindowOrder | None = None) -> ImproveState:
     """One step: `lanes` candidate moves from the current schedule; the best is applied if it
     raises the value, else a random one that stays within state.tolerance * cooling of the best.
     With `every_orbit` (static; one-orbit moves), where lanes raise the value on several orbits,
     the best lane of every such orbit is applied at once (`combine`) if that, re-valued, beats the
     best lane alone: on instances of ~100 orbits a step then improves many orbits, not one.
-    `evaluate(problem, schedule, timeline, lane_keys) -> Candidate [B]` is `candidates`, or its
-    split over devices."""
+    `evaluate(problem, order, schedule, timeline, lane_keys) -> Candidate [B]` is `candidates`, or
+    its split over devices; `order`: `window_order(problem)` (computed here if None)."""
+    order = window_order(problem) if order is None else order
     line = timeline(problem, state.schedule)
     k_lanes, k_pick = jax.random.split(key)
-    found = evaluate(problem, state.schedule, line, jax.random.split(k_lanes, lanes))
+    found = evaluate(problem, order, state.schedule, line, jax.random.split(k_lanes, lanes))
     # The best lane if it raises the value; else a random lane of those that change the value but
     # stay within `tolerance` of the best (a walk off the local optimum, record-to-record travel).
     improving = found.value > state.value
@@ -380,8 +477,10 @@ def improve_steps(problem: Problem, state: ImproveState, key: chex.PRNGKey, firs
     the tolerance cooled linearly, state.tolerance * (1 - i / horizon) (threshold accepting: wide
     walks early, a pure ascent at the end). A run cut in chunks equals one run."""
 
+    order = window_order(problem)  # once per call: the windows do not move
+
     def one(i, s):
         cooling = jnp.clip(1.0 - i / jnp.maximum(horizon, 1), 0.0, 1.0)
-        return improve_step(problem, s, jax.random.fold_in(key, i), lanes, evaluate, cooling, every_orbit)
+        return improve_step(problem, s, jax.random.fold_in(key, i), lanes, evaluate, cooling, every_orbit, order)
 
     return jax.lax.fori_loop(first, stop, one, state)

@@ -55,10 +55,16 @@ def rollout_seed(key: chex.PRNGKey) -> chex.Array:
 
 def action_scores(seed: chex.Array, t: chex.Array, num_actions: int) -> chex.Array:
     """[..., A] uint32 random scores of each action at step t, action index in the low bits."""
+    return scores_of(seed, t, jnp.arange(num_actions, dtype=jnp.uint32))
+
+
+def scores_of(seed: chex.Array, t: chex.Array, actions: chex.Array) -> chex.Array:
+    """[..., A] uint32 scores at step t of the actions whose ids are `actions` ([A]): each id
+    hashed as in `action_scores`, its position in `actions` in the low bits, so an action draws
+    the same random number whichever subset it is offered in."""
     step = _fmix32(seed ^ (jnp.asarray(t).astype(jnp.uint32) * _STEP_MIX))
-    actions = jnp.arange(num_actions, dtype=jnp.uint32)
-    h = _fmix32(step[..., None] ^ (actions * _ACTION_MIX))
-    return (h & ~jnp.uint32(_INDEX_BITS)) | actions
+    h = _fmix32(step[..., None] ^ (actions.astype(jnp.uint32) * _ACTION_MIX))
+    return (h & ~jnp.uint32(_INDEX_BITS)) | jnp.arange(actions.shape[-1], dtype=jnp.uint32)
 
 
 POLICIES = ("uniform", "density", "budget")

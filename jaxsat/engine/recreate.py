@@ -1,7 +1,7 @@
 """The compiled ruin-and-recreate pass of one bucket: jit (and shard_map over devices) around
 `core.recreate`, vmapped over the bucket's instances.
 
-One executable per (shapes, lanes, completion, orbits per move, layout, every-orbit acceptance), shared by every call in the process; the first
+One executable per (shapes, lanes, completion, orbits per move, layout, every-orbit acceptance, reach), shared by every call in the process; the first
 and last step are runtime arguments, so one compile serves every chunk size, and a pass cut into
 chunks equals one long run (step i always uses fold_in(key, i)).
 """
@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 from jax.sharding import PartitionSpec
 
-from ..core.recreate import candidates, improve_steps, init_improve
+from ..core.recreate import EVERY_WINDOW, candidates, improve_steps, init_improve
 from ..parallel.layout import Layout, shard, split_lanes
 
 
@@ -45,15 +45,16 @@ def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate
 
 
 def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, orbits_per_move: int,
-                      layout: Layout, every_orbit: bool = False) -> tuple[CompiledRecreate, float]:
+                      layout: Layout, every_orbit: bool = False, reach: int = EVERY_WINDOW) -> tuple[CompiledRecreate, float]:
     """(the compiled pass for these shapes, compile seconds; 0 when reused). K is already padded
     to `layout` (parallel/layout.py)."""
-    signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout, every_orbit)
+    signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout, every_orbit, reach)
     if signature in _EXECUTABLES:
         return _EXECUTABLES[signature], 0.0
     t0 = time.perf_counter()
     batch, whole = layout.batch_spec, PartitionSpec()
-    evaluate = split_lanes(partial(candidates, completion=completion, orbits_per_move=orbits_per_move), layout.lane_shards)
+    evaluate = split_lanes(partial(candidates, completion=completion, orbits_per_move=orbits_per_move, reach=reach),
+                          layout.lane_shards)
     tolerance = jax.ShapeDtypeStruct((), jnp.float32)
     lowered = jax.jit(shard(layout, _init, (batch, batch, whole), batch)).lower(problems, schedules, tolerance)
     init, states = lowered.compile(), lowered.out_info

@@ -622,8 +622,25 @@ COMMANDS = {"solve": cmd_solve, "check": cmd_check, "generate": cmd_generate, "b
             "exact": cmd_exact, "bound": cmd_bound, "greedy": cmd_greedy, "experiment": cmd_experiment, "import-eosp": cmd_import_eosp,
             "simulate": cmd_simulate, "plot": cmd_plot, "replan": cmd_replan, "day": cmd_day}
 
-__all__ = ["COMMANDS", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "build_parser", "main"]
+def run() -> None:
+    """The `jaxsat` program: `main`, then exit. An interrupted run leaves at once (`os._exit`, once
+    the line is printed and the streams flushed): its temporary files were removed while the
+    interrupt unwound, and tearing the interpreter down while XLA still compiles or computes on
+    its own threads (the bound's background compile, a dispatched search step) crashed the exit
+    with SIGSEGV instead of 130 on a loaded machine."""
+    code = main()
+    if code == EXIT_INTERRUPTED:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
+    sys.exit(code)
+
+
+__all__ = ["COMMANDS", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "build_parser", "main", "run"]
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -594,8 +594,8 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
         except Exception:  # noqa: BLE001 - a warm-up only; the bound itself reports any error
             pass
 
-    # Not a daemon: an interrupted solve exits after the compile instead of tearing the
-    # interpreter down under it (XLA then crashed the exit: SIGSEGV instead of 130).
+    # Not a daemon: the interpreter is never torn down under a running compile (XLA then
+    # crashed the exit: SIGSEGV instead of 130); an interrupted run leaves by cli.run's os._exit.
     thread = threading.Thread(target=warm, name="jaxsat-bound-compile", daemon=False)
     thread.start()
 

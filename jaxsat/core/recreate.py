@@ -15,9 +15,10 @@ B lanes are one vectorised batch (`candidates`; with `orbits_per_move` 2 a secon
 after the first). With `reach` R < W a gap is refilled from the R windows of the orbit that can
 open first after the head (`window_order`, `reach_from`), and the slice ends before the first
 observation outside them (`within_reach`), so a lane costs R, not W, per window put in; the
-default is every window (R >= W: the measured ONERA and 15-300 runs were no better with 128). `improve_step` applies the best lane if it raises the value, else a random lane
-that stays within a tolerance of the best value (record-to-record travel; `improve_steps` cools the
-tolerance linearly to 0 over the planned steps), and keeps the best schedule seen apart.
+default is every window (R >= W: the measured ONERA and 15-300 runs were no better with 128).
+`improve_step` applies the best lane if it raises the value, else a random lane that stays within
+a tolerance of the best value (record-to-record travel; `improve_steps` cools the tolerance
+linearly to 0 over the planned steps), and keeps the best schedule seen apart.
 
 Why this move: the search builds a schedule in time order and cannot revisit an early orbit once
 later ones are seen; greedy insertion never revisits a choice. A slice rebuilt with the rest of the
@@ -222,6 +223,7 @@ def sample_move(problem: Problem, schedule: Schedule, key: chex.PRNGKey, other_t
 
 
 def window_order(problem: Problem) -> WindowOrder:
+    """The problem's `WindowOrder` (computed once per call of the pass: the windows never move)."""
     valid = problem.latest > -jnp.inf
     key = jnp.where(valid, problem.start, jnp.inf)
     order = jnp.argsort(key, axis=-1, stable=True).astype(jnp.int32)
@@ -252,8 +254,8 @@ def within_reach(problem: Problem, order: WindowOrder, schedule: Schedule, line:
     lo = reach_from(order, k, head_finish(line, k, move.cut), reach)
     pos = jnp.arange(w)
     rank = order.rank[k, jnp.maximum(seq, 0)]
-    outside = ((rank < lo) | (rank >= lo + reach)) & (pos >= move.cut) & (pos < length)
-    return move.replace(resume=jnp.minimum(move.resume, jnp.min(jnp.where(outside, pos, length))).astype(jnp.int32))
+    unreachable = ((rank < lo) | (rank >= lo + reach)) & (pos >= move.cut) & (pos < length)
+    return move.replace(resume=jnp.minimum(move.resume, jnp.min(jnp.where(unreachable, pos, length))).astype(jnp.int32))
 
 
 COMPLETIONS = ("random", "greedy")

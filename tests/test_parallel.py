@@ -73,8 +73,18 @@ def test_recreate_pass_on_two_devices_equals_one():
                 assert (a.accepted, a.improved, a.steps) == (b.accepted, b.improved, b.steps)
             assert any(a.value > a.start_value for a in one)
             print(len(one), "equal")
+        # Layout.place puts a batch where the executables take it, once: split by rows over the
+        # two devices ("instances"), or a whole copy on each ("lanes").
+        import numpy as np
+        from jaxsat.parallel.layout import choose_layout
+        for rows, per_device in ((4, 2), (1, 1)):
+            placed = choose_layout(rows, 2).place({"x": np.arange(rows * 3.0).reshape(rows, 3)})["x"]
+            assert len(placed.sharding.device_set) == 2
+            assert [s.data.shape[0] for s in placed.addressable_shards] == [per_device, per_device]
+            assert (np.asarray(placed) == np.arange(rows * 3.0).reshape(rows, 3)).all()
+        print("placed")
     """)
-    assert out.count("equal") == 3
+    assert out.count("equal") == 3 and "placed" in out
 
 
 def _schedules(folder: Path) -> dict:

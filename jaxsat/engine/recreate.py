@@ -1,9 +1,10 @@
 """The compiled ruin-and-recreate pass of one bucket: jit (and shard_map over devices) around
 `core.recreate`, vmapped over the bucket's instances.
 
-One executable per (shapes, lanes, completion, orbits per move, layout, every-orbit acceptance, reach), shared by every call in the process; the first
-and last step are runtime arguments, so one compile serves every chunk size, and a pass cut into
-chunks equals one long run (step i always uses fold_in(key, i)).
+One executable per (shapes, lanes, completion, orbits per move, layout, every-orbit acceptance,
+reach), shared by every call in the process; the first and last step are runtime arguments, so
+one compile serves every chunk size, and a pass cut into chunks equals one long run (step i always
+uses fold_in(key, i)).
 """
 
 from __future__ import annotations

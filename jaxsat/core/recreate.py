@@ -291,16 +291,28 @@ def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Tim
     kept_fail = observed_failure(problem, k, seq, keep, jnp.ones_like(outside[0]))
 
     # The candidates, gathered once: window ids [G] and everything the loop reads of them.
-    if g == w:  # every window: in id order, read by row slices (cheaper than gathers)
+    if g == w:  # every window, in id order: rows are read whole (slices, cheaper than gathers)
         cand = jnp.arange(w, dtype=jnp.int32)
+
+        def pick(x, row=None):  # orbit k's row of x [M, W], or of x [M, W, W] from window `row`
+            return x[k] if row is None else x[k, row]
+
+        def into(x, j):  # orbit k's column j of x [M, W, W]: from each candidate into window j
+            return x[k, :, j]
     else:
         cand = jax.lax.dynamic_slice(order.order[k], (reach_from(order, k, head_time, g),), (g,))
-    task = problem.task[k, cand]
-    start, latest, duration = problem.start[k, cand], problem.latest[k, cand], problem.duration[k, cand]
-    memory_need, energy_need, p = problem.memory_need[k, cand], problem.energy_need[k, cand], problem.p[k, cand]
+
+        def pick(x, row=None):
+            return x[k, cand] if row is None else x[k, row, cand]
+
+        def into(x, j):
+            return x[k, cand, j]
+    task = pick(problem.task)
+    start, latest, duration = pick(problem.start), pick(problem.latest), pick(problem.duration)
+    memory_need, energy_need, p = pick(problem.memory_need), pick(problem.energy_need), pick(problem.p)
     profit, fail = problem.profit[task], (outside[k] * kept_fail)[task]
-    into_tail_setup = jnp.where(has_tail, problem.setup[k, cand, first], 0.0)
-    into_tail_slew = jnp.where(has_tail, problem.slew[k, cand, first], 0.0)
+    into_tail_setup = jnp.where(has_tail, into(problem.setup, first), 0.0)
+    into_tail_slew = jnp.where(has_tail, into(problem.slew, first), 0.0)
     ids = jnp.append(cand, w)  # "close the gap" draws the id W, as the end action does in a rollout
     seed = rollout_seed(key)
     slot = jnp.arange(g)
@@ -309,8 +321,7 @@ def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Tim
         t, last, time, memory, energy, taken, segment, _ = carry
         has_last = last >= 0
         row = jnp.maximum(last, 0)
-        setup_row, slew_row = (problem.setup[k, row], problem.slew[k, row]) if g == w else (problem.setup[k, row, cand],
-                                                                                             problem.slew[k, row, cand])
+        setup_row, slew_row = pick(problem.setup, row), pick(problem.slew, row)
         slew = jnp.where(has_last, slew_row, 0.0)
         begin = jnp.maximum(start, jnp.where(has_last, time + setup_row, -jnp.inf))
         finish = begin + duration

@@ -622,6 +622,7 @@ COMMANDS = {"solve": cmd_solve, "check": cmd_check, "generate": cmd_generate, "b
             "exact": cmd_exact, "bound": cmd_bound, "greedy": cmd_greedy, "experiment": cmd_experiment, "import-eosp": cmd_import_eosp,
             "simulate": cmd_simulate, "plot": cmd_plot, "replan": cmd_replan, "day": cmd_day}
 
+
 def run() -> None:
     """The `jaxsat` program: `main`, then exit. An interrupted run leaves at once (`os._exit`, once
     the line is printed and the streams flushed): its temporary files were removed while the

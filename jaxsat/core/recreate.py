@@ -247,9 +247,11 @@ def head_finish(line: Timeline, k, cut) -> chex.Array:
 
 def within_reach(problem: Problem, order: WindowOrder, schedule: Schedule, line: Timeline, move: Move, reach: int) -> Move:
     """`move` with its slice ended before the first observation outside the gap's `reach`
-    candidate windows: a ruined observation can always be put back."""
+    candidate windows: a ruined observation can always be put back. With every window a
+    candidate (reach >= W, static) the move is returned as it is."""
     w = problem.task.shape[1]
-    reach = min(reach, w)
+    if reach >= w:
+        return move
     k, seq, length = move.orbit, schedule.seq[move.orbit], schedule.length[move.orbit]
     lo = reach_from(order, k, head_finish(line, k, move.cut), reach)
     pos = jnp.arange(w)

@@ -59,6 +59,7 @@ from ..check import failure_product
 from ..errors import FlagError
 from ..instance import Instance
 from ..numerics import TIME_TOL, budget_tolerance
+from .cuts import CUT_LEVELS, cut_count, time_cuts
 from .timed import (
     GRID_STEPS,
     GRID_WORK,
@@ -132,6 +133,8 @@ class DualProblem:
     sequenced: chex.Array  # [M] bool, the orbit's term keeps the order (no agile window)
     grid: OrbitGrid  # [M, ...] the orbits' time grids (the timed kernel's; placeholders otherwise)
     energy_capacity: chex.Array  # [M] float64
+    busy: chex.Array  # [M, Q, W] float64, window v's time in cut q: duration + least setup out of it (time_cuts; 0 outside)
+    busy_capacity: chex.Array  # [M, Q] float64, the most time cut q's windows can take (0: no cut)
     slack: chex.Array  # [] float64, sum_i w_i EPS
 
 
@@ -183,12 +186,15 @@ def any_sequenced(instances: Sequence[Instance]) -> bool:
 
 
 def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None, labels: int = MEMORY_UNITS,
-                 pairs: bool = True, grids: list[OrbitGrid] | None = None, grid_pad: tuple[int, ...] = (1, 1, 1, 1, 1)) -> DualProblem:
+                 pairs: bool = True, grids: list[OrbitGrid] | None = None, grid_pad: tuple[int, ...] = (1, 1, 1, 1, 1),
+                 cut_levels: int = CUT_LEVELS) -> DualProblem:
     """The instance's arrays for the dual (NumPy, float64), windows sorted by start in each orbit;
     memory needs in `labels`-ths of each orbit's capacity, rounded down. `pairs=False`: `follows`
     and `slew` are [M, 1, 1] placeholders, for a batch with no sequenced orbit (the knapsack
     kernel reads neither; on ONERA-1000 the pair arrays would take 450 MB). `grids`: the orbits'
-    time grids (orbit_grids), padded to at least `grid_pad` (K, NB, A, S, B: grid_sizes); None: placeholders."""
+    time grids (orbit_grids), padded to at least `grid_pad` (K, NB, A, S, B: grid_sizes); None: placeholders.
+    `cut_levels`: the time cuts of each unsequenced orbit (cuts.time_cuts; sequenced orbits keep
+    their order, which holds every such cut already, and get none)."""
     m_pad, w_pad, n_pad, r_pad = shape or dual_shape(inst)
     p = np.zeros((m_pad, w_pad))
     units, energy = np.zeros((m_pad, w_pad), np.int32), np.zeros((m_pad, w_pad))
@@ -199,6 +205,7 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None,
     slew = np.zeros(pair_shape)
     sequenced = np.ones(m_pad, bool)
     capacity = np.zeros((2, m_pad))
+    busy, busy_capacity = np.zeros((m_pad, cut_count(cut_levels), w_pad)), np.zeros((m_pad, cut_count(cut_levels)))
     slots: list[list[int]] = [[] for _ in range(n_pad)]
     for k, (o, order) in enumerate(zip(inst.orbits, window_order(inst))):
         w = o.num_windows
@@ -219,6 +226,9 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None,
             slots[int(o.task[j])].append(k * w_pad + pos)
         fits, agile = _orbit_pairs(o, order)
         sequenced[k] = not agile
+        if agile:
+            member, room = time_cuts(o, order, cut_levels)
+            busy[k, : len(room), :w], busy_capacity[k, : len(room)] = member, room
         if pairs:
             later = np.triu(np.ones((w, w), bool), 1)
             follows[k, :w, :w] = later if agile else later & fits
@@ -240,6 +250,7 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None,
     return DualProblem(profit=profit, task_windows=task_windows, task_slots=task_slots, exact=exact, subsets=subsets,
                        a=-np.log1p(-flat_p), log_miss=np.log1p(-flat_p), units=units, memory=memory, energy=energy,
                        slew=slew, valid=valid, follows=follows, sequenced=sequenced, grid=grid, memory_capacity=capacity[0], energy_capacity=capacity[1],
+                       busy=busy, busy_capacity=busy_capacity,
                        slack=np.float64(float(inst.profit.sum()) * EPS))
 
 
@@ -342,9 +353,10 @@ def _relaxed_task(w, lam, a, slots):
     return value, jnp.zeros_like(take).at[order].set(take)
 
 
-def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array, kernel: str = "ordered",
+def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array, xi: chex.Array, kernel: str = "ordered",
                labels: int = MEMORY_UNITS):
-    """(L, subgradient wrt lambda [M * W], wrt mu [M], wrt nu [M]) at these prices (one instance).
+    """(L, subgradient wrt lambda [M * W], wrt mu [M], wrt nu [M], wrt xi [M, Q]) at these prices
+    (one instance; xi: the time cuts' prices, cuts.py).
     `kernel` (static) is the orbit term: "ordered" the start-order DP (some orbit is sequenced),
     "knapsack" the unsequenced one (longest_path ordered=False), "timed" time-indexed paths
     (timed.py, agile orbits on a grid); `labels` (static): the memory labels `problem.units`
@@ -362,6 +374,7 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
     owned = jnp.zeros_like(lam).at[problem.task_windows].add(pick)
 
     prize = lam.reshape(m, w) - mu[:, None] * problem.memory - nu[:, None] * problem.energy
+    prize = prize - jnp.einsum("mq,mqw->mw", xi, problem.busy)
     prize = jnp.where(problem.valid, prize, -jnp.inf)
     if kernel == "timed":
         value, x, slewed = jax.vmap(timed_path)(prize, problem.grid, nu)  # x: visits per window
@@ -385,15 +398,16 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
             slewed = jnp.sum(jnp.where(before >= 0, step, 0.0), axis=1)
         else:
             slewed = jnp.zeros_like(mu)
-    orbits = jnp.sum(value + mu * problem.memory_capacity + nu * problem.energy_capacity)
+    orbits = jnp.sum(value + mu * problem.memory_capacity + nu * problem.energy_capacity) + jnp.sum(xi * problem.busy_capacity)
 
     g_lam = x.reshape(-1) - owned
     g_mu = problem.memory_capacity - jnp.sum(x * problem.memory, axis=1)
     g_nu = problem.energy_capacity - jnp.sum(x * problem.energy, axis=1) - slewed
-    return tasks + orbits + problem.slack, g_lam, g_mu, g_nu
+    g_xi = problem.busy_capacity - jnp.einsum("mw,mqw->mq", x, problem.busy)  # 0 where there is no cut
+    return tasks + orbits + problem.slack, g_lam, g_mu, g_nu, g_xi
 
 
-def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stall, heading, steps: int, kernel: str,
+def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, stall, heading, steps: int, kernel: str,
                    labels: int):
     """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta, the
     lowest bound, the steps since it last fell and the heading (the last direction, for MOMENTUM;
@@ -401,13 +415,13 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stal
     chunk size)."""
     beta = MOMENTUM.get(kernel, 0.0)
 
-    def one(problem, lam, mu, nu, target, theta, best, stall, heading):
+    def one(problem, lam, mu, nu, xi, target, theta, best, stall, heading):
         def body(_, carry):
-            lam, mu, nu, theta, best, stall, heading = carry
-            value, g_lam, g_mu, g_nu = dual_value(problem, lam, mu, nu, kernel, labels)
+            lam, mu, nu, xi, theta, best, stall, heading = carry
+            value, g_lam, g_mu, g_nu, g_xi = dual_value(problem, lam, mu, nu, xi, kernel, labels)
             if beta:
-                g_lam, g_mu, g_nu = (g + beta * d for g, d in zip((g_lam, g_mu, g_nu), heading))
-                heading = (g_lam, g_mu, g_nu)
+                g_lam, g_mu, g_nu, g_xi = (g + beta * d for g, d in zip((g_lam, g_mu, g_nu, g_xi), heading))
+                heading = (g_lam, g_mu, g_nu, g_xi)
             improved = value < best - max(MIN_GAIN, 1e-9) * jnp.maximum(1.0, jnp.abs(best))
             best = jnp.minimum(best, value)
             stall = jnp.where(improved, 0, stall + 1)
@@ -416,17 +430,19 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, target, theta, best, stal
             # Budget prices are scaled per unit of capacity, so every coordinate is of order 1.
             m_scale = jnp.maximum(problem.memory_capacity, 1e-9)
             e_scale = jnp.maximum(problem.energy_capacity, 1e-9)
-            g_mu_s, g_nu_s = g_mu / m_scale, g_nu / e_scale
-            norm = jnp.sum(g_lam**2) + jnp.sum(g_mu_s**2) + jnp.sum(g_nu_s**2)
+            t_scale = jnp.maximum(problem.busy_capacity, 1e-9)
+            g_mu_s, g_nu_s, g_xi_s = g_mu / m_scale, g_nu / e_scale, g_xi / t_scale
+            norm = jnp.sum(g_lam**2) + jnp.sum(g_mu_s**2) + jnp.sum(g_nu_s**2) + jnp.sum(g_xi_s**2)
             t = theta * jnp.maximum(value - target, 1e-9 * jnp.maximum(1.0, value)) / jnp.maximum(norm, 1e-18)
             lam = lam - t * g_lam
             mu = jnp.maximum(0.0, mu - t * g_mu_s / m_scale)
             nu = jnp.maximum(0.0, nu - t * g_nu_s / e_scale)
-            return lam, mu, nu, theta, best, stall, heading
+            xi = jnp.maximum(0.0, xi - t * g_xi_s / t_scale)
+            return lam, mu, nu, xi, theta, best, stall, heading
 
-        return jax.lax.fori_loop(0, steps, body, (lam, mu, nu, theta, best, stall, heading))
+        return jax.lax.fori_loop(0, steps, body, (lam, mu, nu, xi, theta, best, stall, heading))
 
-    return jax.vmap(one)(problems, lam, mu, nu, target, theta, best, stall, heading)
+    return jax.vmap(one)(problems, lam, mu, nu, xi, target, theta, best, stall, heading)
 
 
 # A module global looked up at call time, so a test can wrap it (chex.assert_max_traces).
@@ -519,19 +535,21 @@ def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[tuple
     return [("knapsack", warm, chunk), ("timed", iterations - warm, max(1, chunk // TIMED_CHUNK))]
 
 
-def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int):
-    """(lam, mu, nu, target, theta, best, stall, heading) for a [K, M * W] start; everything float64 or
-    int32 by name, as a chunk returns them: a weakly typed input (a Python scalar) would make the
-    second chunk compile again (seconds of the bound's share on large shapes)."""
+def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int, cuts: int):
+    """(lam, mu, nu, xi, target, theta, best, stall, heading) for a [K, M * W] start with `cuts`
+    time cuts per orbit; everything float64 or int32 by name, as a chunk returns them: a weakly
+    typed input (a Python scalar) would make the second chunk compile again (seconds of the
+    bound's share on large shapes)."""
     k = lam.shape[0]
     return (jnp.asarray(lam, jnp.float64), jnp.zeros((k, m_pad), jnp.float64), jnp.zeros((k, m_pad), jnp.float64),
-            jnp.asarray(targets, jnp.float64), jnp.full(k, 1.0, jnp.float64), jnp.full(k, jnp.inf, jnp.float64),
-            jnp.zeros(k, jnp.int32), _no_heading(lam.shape, m_pad))
+            jnp.zeros((k, m_pad, cuts), jnp.float64), jnp.asarray(targets, jnp.float64), jnp.full(k, 1.0, jnp.float64),
+            jnp.full(k, jnp.inf, jnp.float64), jnp.zeros(k, jnp.int32), _no_heading(lam.shape, m_pad, cuts))
 
 
-def _no_heading(shape, m_pad: int):
-    """A zero heading (lambda, mu, nu directions) for a [K, M * W] batch."""
-    return (jnp.zeros(shape, jnp.float64), jnp.zeros((shape[0], m_pad), jnp.float64), jnp.zeros((shape[0], m_pad), jnp.float64))
+def _no_heading(shape, m_pad: int, cuts: int):
+    """A zero heading (lambda, mu, nu, xi directions) for a [K, M * W] batch."""
+    return (jnp.zeros(shape, jnp.float64), jnp.zeros((shape[0], m_pad), jnp.float64), jnp.zeros((shape[0], m_pad), jnp.float64),
+            jnp.zeros((shape[0], m_pad, cuts), jnp.float64))
 
 
 def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | None = None, iterations: int = 300,
@@ -549,19 +567,20 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
         shape, batch, kernel, labels, step = prepared or _batch(instances, grid_step)
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
         targets = np.asarray(targets if targets is not None else [0.0] * len(instances), float)
-        lam, mu, nu, target, theta, best, stall, heading = _start_state(lam, targets, shape[0])
+        cuts = batch.busy_capacity.shape[-1]
+        lam, mu, nu, xi, target, theta, best, stall, heading = _start_state(lam, targets, shape[0], cuts)
         done, term = 0, kernel
         for phase, (name, total, size) in enumerate(_phases(kernel, iterations, chunk, time_limit is not None)):
             share = WARM_SHARE if name != kernel else 1.0
             if phase:  # a new relaxation: its own step size and heading
-                theta, stall, heading = jnp.ones_like(theta), jnp.zeros_like(stall), _no_heading(lam.shape, shape[0])
+                theta, stall, heading = jnp.ones_like(theta), jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)
             ran = 0
             while ran < total:
                 if phase and time_limit is not None and time.perf_counter() - t0 >= time_limit * share:
                     break
                 steps = min(size, total - ran)
-                lam, mu, nu, theta, best, stall, heading = jax.block_until_ready(
-                    _descend(batch, lam, mu, nu, target, theta, best, stall, heading, steps=steps, kernel=name, labels=labels))
+                lam, mu, nu, xi, theta, best, stall, heading = jax.block_until_ready(
+                    _descend(batch, lam, mu, nu, xi, target, theta, best, stall, heading, steps=steps, kernel=name, labels=labels))
                 ran, done, term = ran + steps, done + steps, name
                 if time_limit is not None and time.perf_counter() - t0 >= time_limit * share:
                     break
@@ -586,7 +605,8 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
             with jax.enable_x64(True):
                 prepared = _batch(instances)
                 shape, batch, kernel, labels, _ = prepared
-                state = _start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0])
+                state = _start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
+                                     batch.busy_capacity.shape[-1])
                 for name, total, size in _phases(kernel, iterations, chunk, timed=True):
                     for steps in sorted({min(size, total), total % size} - {0}):
                         jax.block_until_ready(_descend(batch, *state, steps=steps, kernel=name, labels=labels))

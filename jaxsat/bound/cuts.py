@@ -1,9 +1,9 @@
 """Time cuts: how much observing and slewing a stretch of an agile orbit can hold.
 
 An unsequenced orbit term (the knapsack of `lagrange.longest_path(ordered=False)`) may pick any
-windows within memory, whatever the time: on ONERA-500 three orbits in four picked windows whose
-durations alone exceed the orbit's span (up to 4.6x it). Every feasible sequence obeys a budget
-of time, though. Let sigma_v be the least setup out of window v into a window that can follow it
+windows within memory, whatever the time: on ONERA-500, after 160 dual steps from greedy, 75 of
+the 104 orbits picked windows whose durations plus least setups (below) exceed the orbit's span,
+up to 4.6x it. Every feasible sequence obeys a budget of time, though. Let sigma_v be the least setup out of window v into a window that can follow it
 (u != v with start_v + d_v + setup_vu <= latest_u, the checker's tolerances aside); the observation
 after v starts at least d_v + sigma_v after v does. So for ANY set I of an orbit's windows, the
 observations of a feasible schedule in I satisfy

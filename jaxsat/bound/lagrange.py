@@ -27,7 +27,10 @@ not the start order. In a batch with a sequenced orbit such an orbit's term drop
 per orbit, the lower of that knapsack and time-indexed paths (timed.py: states are windows at
 grid points of `grid_step` seconds, the setups kept, memory priced only, no 2-cycles), where the
 grid fits GRID_WORK (15-300, 300 steps from the 10 s schedules: 6.35 -> 3.44 %); else the knapsack
-alone (ONERA's 190 s windows). Energy is priced (nu_k),
+alone (ONERA's 190 s windows). Unsequenced orbits also get time cuts (cuts.py): per stretch of
+start times, the windows' durations plus least setups stay within its room, each cut priced (xi)
+like memory; they are what keeps the knapsack from filling an orbit past its time (ONERA-500, 300
+steps from greedy: 186.5 -> 182.9). Energy is priced (nu_k),
 observation and slew energy alike: on a sequenced orbit the DP's edge u -> v costs nu_k rho_uv, the
 slew of that very step; an unsequenced orbit drops the slew (slew >= 0, so every feasible schedule
 meets the weaker budget). p = 1 is

@@ -56,11 +56,13 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     limit = settings.time_limit
     reserve = BOUND_SHARE * limit if limit is not None and settings.bound_iterations > 0 else None
     search_limit = None if limit is None else limit - (reserve or 0.0)
+    warm = _warm_start(instances, settings, search_limit)
     # Under a time limit the bound's dual step compiles beside the search, so that its share of
-    # the limit buys steps (on 21-120 the compile alone took 1.4 s of a 3 s share).
+    # the limit buys steps (on 21-120 the compile alone took 1.4 s of a 3 s share). Not beside
+    # the greedy warm start: its tracing holds the interpreter that greedy's Python loop needs
+    # (15-300 at 2 s per instance: greedy cut at its deadline on all 3 instances, 1273 of 1523).
     compiling = (compile_in_background(instances, settings.bound_iterations, BOUND_CHUNK[True])
                  if reserve is not None and settings.gap_limit is None else None)
-    warm = _warm_start(instances, settings, search_limit)
     if settings.gap_limit is None:
         results = _search(instances, settings, search_limit, progress, warm, shape=shape, hints=hints)
         prepared = compiling() if compiling is not None else None

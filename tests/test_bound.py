@@ -86,6 +86,23 @@ def test_background_compile_is_the_one_the_bound_uses(tiny_pairs, traced_descend
     assert [r.bound for r in own] == [r.bound for r in results]
 
 
+def test_the_bound_compiles_after_the_greedy_warm_start(monkeypatch):
+    """Under a time limit the bound's dual step compiles in a thread beside the search, not beside
+    greedy: its tracing holds the interpreter greedy's Python loop needs (15-300 at 2 s per
+    instance: greedy was cut at its deadline on every instance, 1273 of 1523 on one)."""
+    from jaxsat import pipeline
+    from jaxsat.settings import Settings
+
+    events = []
+    warm, compile_ = pipeline._warm_start, pipeline.compile_in_background
+    monkeypatch.setattr(pipeline, "_warm_start", lambda *a, **k: (events.append("greedy"), warm(*a, **k))[1])
+    monkeypatch.setattr(pipeline, "compile_in_background", lambda *a, **k: (events.append("compile"), compile_(*a, **k))[1])
+    inst = load_instance(sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[0])
+    settings = Settings(time_limit=1.0, simulations=8, batch_rollouts=16, recreate_lanes=8, devices=1, bound_iterations=20)
+    result = pipeline.solve_instances([inst], settings)[0]
+    assert events == ["greedy", "compile"] and result.info.details["warm_start"]["complete"]
+
+
 def test_timed_term_bounds_agile_instances_tighter_than_the_knapsack(tiny_pairs, monkeypatch):
     """A batch without a sequenced orbit takes the timed term (time-indexed paths, setups kept):
     never below the brute-force optimum, and closer to it than the unsequenced knapsack term

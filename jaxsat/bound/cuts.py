@@ -3,10 +3,11 @@
 An unsequenced orbit term (the knapsack of `lagrange.longest_path(ordered=False)`) may pick any
 windows within memory, whatever the time: on ONERA-500, after 160 dual steps from greedy, 75 of
 the 104 orbits picked windows whose durations plus least setups (below) exceed the orbit's span,
-up to 4.6x it. Every feasible sequence obeys a budget of time, though. Let sigma_v be the least setup out of window v into a window that can follow it
-(u != v with start_v + d_v + setup_vu <= latest_u, the checker's tolerances aside); the observation
-after v starts at least d_v + sigma_v after v does. So for ANY set I of an orbit's windows, the
-observations of a feasible schedule in I satisfy
+up to 4.6x it. Every feasible sequence obeys a budget of time, though. Let sigma_v be the least
+setup out of window v into a window that can follow it (u != v with start_v + d_v + setup_vu <=
+latest_u, the checker's tolerances aside); the observation after v starts at least d_v + sigma_v
+after v does. So for ANY set I of an orbit's windows, the observations of a feasible schedule in
+I satisfy
 
     sum_{v in I observed} tau_v <= max_{v in I} (latest_v + tau_v) - min_{v in I} start_v,
     tau_v = d_v + sigma_v,
@@ -19,9 +20,9 @@ so the bound stays valid for any prices xi >= 0.
 
 The sets are stretches of the orbit's start times: I_[a, b] holds the windows whose earliest start
 is in [a, b], for the whole orbit and for `levels` halvings of it, each level's pieces overlapping
-by half (1 + 3 + 7 + ... cuts; sets of one window, always within their room, are dropped). The tolerances are paid for: every
-transition may be short by TIME_TOL and every start outside its window by TIME_TOL, so tau_v
-takes TIME_TOL off and each capacity adds (W + 4) TIME_TOL.
+by half (1 + 3 + 7 + ... cuts; sets of one window, always within their room, are dropped). The
+tolerances are paid for: every transition may be short by TIME_TOL and every start outside its
+window by TIME_TOL, so tau_v takes TIME_TOL off and each capacity adds (W + 4) TIME_TOL.
 """
 
 from __future__ import annotations

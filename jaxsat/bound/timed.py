@@ -12,8 +12,8 @@ so every feasible sequence is a path through states with these gaps, and the bes
 bounds the orbit's best sequence. The relaxation gives away up to `step` seconds per transition and
 admits paths that come back to a window, though not at once (v -> u -> v, the usual 2-cycle
 elimination: each state keeps its best path and its best whose window before differs); a
-window's setups, the orbit's main slack under the unsequenced term, are kept. Memory and energy
-are priced (mu, nu) by the caller, not labelled.
+window's setups, the orbit's main slack under the unsequenced term, are kept. Memory, energy and
+the time cuts (cuts.py) are priced (mu, nu, xi) by the caller, not labelled.
 
 A state (v, g) takes the best of: nothing before it; a *near* predecessor u, one whose states may
 lie in (g - far_v, g - gap_uv], at the best state of u with g_u <= g - gap_uv (whose window before

@@ -143,6 +143,24 @@ def test_timed_bound_under_a_limit_warms_up_on_the_knapsack_and_compiles_once(ti
     assert all(r.bound >= v - 1e-9 for r, v in zip(results, optima[pick]))
 
 
+def test_a_time_limited_bound_starts_no_chunk_its_share_cannot_hold(tiny_pairs):
+    """Under a time limit a chunk starts only where its measured cost fits the share: a timed step
+    known (from the warm-up) to cost more than the whole share is never started, and the bound
+    stays the knapsack's; known to be cheap, the same call runs every timed step. The background
+    warm-up measures that cost."""
+    from jaxsat.bound import lagrange
+
+    insts, _ = tiny_pairs
+    batch = [insts[r] for r in range(0, len(insts), 2) if not lagrange.any_sequenced([insts[r]])][:6]
+    prepared = lagrange.compile_in_background(batch, iterations=120, chunk=10)()
+    assert prepared is not None and prepared[2] == "timed" and prepared[5]["timed"] > 0
+    slow = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:5], {"timed": 1e3}))
+    assert all(r.orbit_term == "knapsack" and r.iterations == lagrange.WARM_STEPS for r in slow)
+    cheap = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:5], {"timed": 0.0}))
+    assert all(r.orbit_term == "timed" and r.iterations == 120 for r in cheap)
+    assert all(c.bound <= s.bound + 1e-9 for c, s in zip(cheap, slow))
+
+
 def test_bound_grid_step_flag(tiny_pairs, tmp_path, capsys):
     """`jaxsat bound --grid-step S` runs the timed term on an S-second grid (the bound valid, the
     step recorded); a step longer than an observation plus its setup, or not positive, is one

@@ -101,11 +101,16 @@ PATIENCE = 10
 MIN_GAIN = 1e-4
 # A timed step costs much more than a knapsack step (15-300, 3 instances: 290 ms against 9 ms),
 # so an agile batch first takes up to WARM_STEPS knapsack steps (at most WARM_SHARE of a time
-# limit; the knapsack term converges there) and the timed steps go on from their prices, checking
-# the clock every TIMED_CHUNK-th of a chunk. Every iterate of either is a valid bound.
+# limit; the knapsack term converges there) and the timed steps go on from their prices in chunks
+# of a TIMED_CHUNK-th of a chunk (one step), each started only where its measured cost still fits
+# the share. Every iterate of either is a valid bound.
 WARM_STEPS = 100
 WARM_SHARE = 0.5
-TIMED_CHUNK = 5
+TIMED_CHUNK = 10
+# The timed phase runs only where TIMED_ROOM of its steps fit the share after the warm-up: one
+# step from barely warmed prices did not pay (15-300 at 2 s per instance, 10 knapsack + 1 timed
+# steps: 21 % gap; 20 knapsack steps alone 15.5 %; 30-40 knapsack + 2 timed 9-11 %, over the share).
+TIMED_ROOM = 2
 # The timed steps move along d = g + MOMENTUM * d_before (a heavy ball: the direction carried from
 # step to step and chunk to chunk): 15-300, after 100 knapsack steps, mean gap after 50 / 100 timed
 # steps 5.38 / 4.30 % -> 4.43 / 3.96 % (0.7: 4.67 / 3.90; 0.85: 4.70 / 3.84). The other terms keep
@@ -555,6 +560,20 @@ def _no_heading(shape, m_pad: int, cuts: int):
             jnp.zeros((shape[0], m_pad, cuts), jnp.float64))
 
 
+def _chunk_fits(elapsed: float, cost: float, limit: float, warm: bool, next_step: float | None) -> bool:
+    """Whether a chunk expected to take `cost` seconds may start `elapsed` seconds into a bound
+    limited to `limit`: it must end within the limit; a warm-up chunk (`warm`: knapsack steps of
+    an agile batch) also within WARM_SHARE of it and before the room TIMED_ROOM steps of the
+    timed phase need (`next_step`: its measured seconds, None: not known), except where those
+    steps no longer fit anyway, when the warm-up may take the rest. A timed step can cost more
+    than half a short limit's share (15-300 at 2 s per instance: 0.33 s a step, a 0.6 s share):
+    before this, its chunk of two ran regardless and the bound took 0.35 s per instance of 0.2 s."""
+    end, room = elapsed + cost, TIMED_ROOM * (next_step or 0.0)
+    if not warm or elapsed + room >= limit:
+        return end < limit
+    return end < min(WARM_SHARE * limit, limit - room)
+
+
 def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | None = None, iterations: int = 300,
                       chunk: int = 50, time_limit: float | None = None, starts: Sequence[list[list[int]]] | None = None,
                       prepared: tuple | None = None, grid_step: float | None = None) -> list[BoundResult]:
@@ -562,31 +581,35 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
     per instance (Polyak's step aims at it; default 0). `starts`: schedules whose marginal values
     w_i e^{-y_i} start the prices (default: w_i / 2). Stops after `iterations` steps or `time_limit`
     seconds (checked between chunks; the first chunk always runs; an agile batch's timed steps
-    start only while time is left, see WARM_STEPS). `prepared`: these instances' batch as
-    compile_in_background built it (else it is built here). `grid_step`: seconds per grid point of
+    start only while time is left, see WARM_STEPS; a chunk starts only where its last measured
+    cost still fits). `prepared`: these instances' batch as compile_in_background built it, with
+    its measured step costs (else it is built here). `grid_step`: seconds per grid point of
     an agile batch's timed term (default: the finest within GRID_WORK)."""
     with jax.enable_x64(True):
         t0 = time.perf_counter()
-        shape, batch, kernel, labels, step = prepared or _batch(instances, grid_step)
+        shape, batch, kernel, labels, step, *measured = prepared or _batch(instances, grid_step)
+        # seconds per dual step by orbit term: the warm-up's (compile_in_background), then each chunk's own
+        costs = dict(measured[0]) if measured else {}
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
         targets = np.asarray(targets if targets is not None else [0.0] * len(instances), float)
         cuts = batch.busy_capacity.shape[-1]
         lam, mu, nu, xi, target, theta, best, stall, heading = _start_state(lam, targets, shape[0], cuts)
         done, term = 0, kernel
         for phase, (name, total, size) in enumerate(_phases(kernel, iterations, chunk, time_limit is not None)):
-            share = WARM_SHARE if name != kernel else 1.0
             if phase:  # a new relaxation: its own step size and heading
                 theta, stall, heading = jnp.ones_like(theta), jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)
             ran = 0
             while ran < total:
-                if phase and time_limit is not None and time.perf_counter() - t0 >= time_limit * share:
-                    break
                 steps = min(size, total - ran)
+                if time_limit is not None and (phase or ran) and not _chunk_fits(
+                        time.perf_counter() - t0, costs.get(name, 0.0) * steps, time_limit, name != kernel, costs.get(kernel)):
+                    break
+                c0 = time.perf_counter()
                 lam, mu, nu, xi, theta, best, stall, heading = jax.block_until_ready(
                     _descend(batch, lam, mu, nu, xi, target, theta, best, stall, heading, steps=steps, kernel=name, labels=labels))
+                if prepared is not None or ran:  # (unprepared, a phase's first chunk holds its compile)
+                    costs[name] = (time.perf_counter() - c0) / steps
                 ran, done, term = ran + steps, done + steps, name
-                if time_limit is not None and time.perf_counter() - t0 >= time_limit * share:
-                    break
         seconds = (time.perf_counter() - t0) / len(instances)
         best_np, lam_np = np.asarray(best), np.asarray(lam)
     return [BoundResult(float(best_np[r]), done, seconds, window_prices(inst, shape, lam_np[r]), labels, term,
@@ -599,8 +622,10 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
     its dual step (one chunk run at neutral prices) in a thread, so that a bound run later
     in this process spends its time on steps: the solve pipeline starts it before the search,
     whose cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Returns a
-    function that waits for the thread and gives the batch for `lagrangian_bounds(prepared=...)`
-    (None if the warm-up failed: an error is left for the real call to meet)."""
+    function that waits for the thread and gives the batch for `lagrangian_bounds(prepared=...)`,
+    with the seconds per step of every phase after the first, timed once more after its compile
+    (the bound starts a chunk only where it fits its share, and has not timed that phase itself
+    yet); None if the warm-up failed: an error is left for the real call to meet."""
     built: list[tuple] = []
 
     def warm() -> None:
@@ -610,10 +635,16 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
                 shape, batch, kernel, labels, _ = prepared
                 state = _start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
                                      batch.busy_capacity.shape[-1])
-                for name, total, size in _phases(kernel, iterations, chunk, timed=True):
+                costs = {}
+                for phase, (name, total, size) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
                     for steps in sorted({min(size, total), total % size} - {0}):
                         jax.block_until_ready(_descend(batch, *state, steps=steps, kernel=name, labels=labels))
-                built.append(prepared)
+                    if phase and total:  # a later phase's cost, for the bound to know before its first chunk
+                        steps = min(size, total)
+                        c0 = time.perf_counter()
+                        jax.block_until_ready(_descend(batch, *state, steps=steps, kernel=name, labels=labels))
+                        costs[name] = (time.perf_counter() - c0) / steps
+                built.append((*prepared, costs))
         except Exception:  # noqa: BLE001 - a warm-up only; the bound itself reports any error
             pass
 

@@ -68,7 +68,8 @@ def _add_settings(parser: argparse.ArgumentParser) -> None:
     types = {int: int, float: float, str: str}
     for key, rule in RULES.items():
         if rule.kind is bool:
-            parser.add_argument(flag_name(key), dest=key, action="store_true", default=None, help=rule.help)
+            # --flag / --no-flag: a setting that is on by default can be turned off from the command line
+            parser.add_argument(flag_name(key), dest=key, action=argparse.BooleanOptionalAction, default=None, help=rule.help)
         else:
             parser.add_argument(flag_name(key), dest=key, type=types[rule.kind], choices=rule.choices or None,
                                 metavar="SECONDS" if key == "time_limit" else None, help=rule.help or None)

@@ -101,9 +101,10 @@ class Settings:
     recreate_orbits: int = _setting(1, Rule(int, minimum=1, maximum=2, help=(
         "orbits each recreate move rebuilds: 1, or 2 (the second sees the first's new observations, so a task can "
         "move between orbits in one move)")))
-    recreate_every_orbit: bool = _setting(False, Rule(bool, help=(
+    recreate_every_orbit: bool = _setting(True, Rule(bool, help=(
         "recreate pass: where lanes improve several orbits in one step, apply the best move of each at once "
-        "(kept when the combination, re-valued, beats the best single move)")))
+        "(kept when the combination, re-valued, beats the best single move); the default, "
+        "--no-recreate-every-orbit: one move per step")))
     recreate_reach: int = _setting(EVERY_WINDOW, Rule(int, minimum=1, maximum=EVERY_WINDOW, help=(
         "recreate pass: candidate windows per gap, the ones that can open first after it (fewer: cheaper "
         "lanes, shorter ruins; at least the orbit's windows, as the default: every window)")))

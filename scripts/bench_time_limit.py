@@ -58,6 +58,8 @@ ABLATION = {
     "one-chain": {"recreate_chains": 1, "recreate_lanes": 256},
     "two-orbit-moves": {"recreate_orbits": 2},
     "lanes-2048": {"recreate_lanes": 2048},
+    "every-orbit": {"recreate_every_orbit": True},  # a step applies the best move of every improved orbit at once
+    "one-move": {"recreate_every_orbit": False},  # one move per step (the default before every-orbit became it)
 }
 
 

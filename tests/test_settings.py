@@ -29,6 +29,20 @@ def test_precedence_defaults_file_flags(tmp_path):
     assert isinstance(s.c, float)  # an int in TOML is stored as a float, as the flag gives it
 
 
+def test_a_boolean_setting_on_by_default_can_be_turned_off_by_a_flag(tmp_path):
+    """Every boolean setting has --name and --no-name; neither given leaves the file's value (or
+    the default) in place: recreate_every_orbit is on by default, off with its --no- flag."""
+    parse = build_parser().parse_args
+    off, on, unset = (parse(["solve", "f.json", *flags]) for flags in (["--no-recreate-every-orbit"], ["--recreate-every-orbit"], []))
+    assert (off.recreate_every_orbit, on.recreate_every_orbit, unset.recreate_every_orbit) == (False, True, None)
+    assert Settings().recreate_every_orbit
+    assert not Settings.resolve(None, {"recreate_every_orbit": off.recreate_every_orbit}).recreate_every_orbit
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[solve]\nrecreate_every_orbit = false\n")
+    assert not Settings.resolve(cfg, {"recreate_every_orbit": unset.recreate_every_orbit}).recreate_every_orbit
+    assert Settings.resolve(cfg, {"recreate_every_orbit": on.recreate_every_orbit}).recreate_every_orbit
+
+
 @pytest.mark.parametrize("key, value, needle", [
     ("variant", "best", "must be one of avg, max, rollout"),
     ("c", -1.0, "must be >= 0"),

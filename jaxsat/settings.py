@@ -17,7 +17,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from .core.recreate import COMPLETIONS, EVERY_WINDOW
+from .core.recreate import COMPLETIONS, EVERY_WINDOW, LONG_EVERY, LONG_SPAN
 from .core.rollout import POLICIES
 from .core.search import SearchConfig
 from .core.variants import VARIANTS
@@ -108,6 +108,12 @@ class Settings:
     recreate_reach: int = _setting(EVERY_WINDOW, Rule(int, minimum=1, maximum=EVERY_WINDOW, help=(
         "recreate pass: candidate windows per gap, the ones that can open first after it (fewer: cheaper "
         "lanes, shorter ruins; at least the orbit's windows, as the default: every window)")))
+    recreate_span: int = _setting(LONG_SPAN, Rule(int, minimum=0, help=(
+        "recreate pass: the most observations a long move ruins (half the moves ruin at most 3, half at most "
+        "this; 0: any slice of the orbit)")))
+    recreate_long_every: int = _setting(LONG_EVERY, Rule(int, minimum=0, help=(
+        "recreate pass: on every N-th step the long moves may ruin any slice, whatever --recreate-span says "
+        "(0: never)")))
     recreate_tolerance: float = _setting(0.01, Rule(float, minimum=0, limit=1, limit_text="1 (exclusive)", help=(
         "the recreate pass may walk to schedules within this share of its best value to leave a local optimum; "
         "the share cools linearly to 0 over the pass")))

@@ -43,12 +43,13 @@ s = Settings(recreate_lanes={lanes}, recreate_chains={chains})
 insts = instances_of({name!r}, {count})
 starts = [greedy_until(i, None)[0] for i in insts]
 recreate_pass(insts, starts, s.recreate_lanes, 2, devices={devices}, orbits_per_move=s.recreate_orbits,
-              chains=s.recreate_chains)  # compile
+              chains=s.recreate_chains, span={span}, long_every={long_every})  # compile
 rows = []
 for _ in range({repeats}):
     t0 = time.perf_counter()
     r = recreate_pass(insts, starts, s.recreate_lanes, {steps}, devices={devices}, tolerance=s.recreate_tolerance,
-                      orbits_per_move=s.recreate_orbits, chains=s.recreate_chains)
+                      orbits_per_move=s.recreate_orbits, chains=s.recreate_chains, span={span},
+                      long_every={long_every})
     wall = time.perf_counter() - t0
     seconds = r[0].seconds * len(insts)
     rows.append({{"moves_per_s": {steps} * s.recreate_lanes * s.recreate_chains * len(insts) / seconds, "cpu_per_wall": r[0].cpu_per_wall,
@@ -57,9 +58,10 @@ print(json.dumps(rows))
 """
 
 
-def run_pass(name: str, count: int, devices: int, steps: int, repeats: int, lanes: int, chains: int) -> list[dict]:
+def run_pass(name: str, count: int, devices: int, steps: int, repeats: int, lanes: int, chains: int, span: int,
+             long_every: int) -> list[dict]:
     code = textwrap.dedent(PASS.format(devices=devices, root=str(ROOT), name=name, count=count, steps=steps, repeats=repeats,
-                                       lanes=lanes, chains=chains))
+                                       lanes=lanes, chains=chains, span=span, long_every=long_every))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     if p.returncode != 0:
         raise SystemExit(p.stderr[-3000:])
@@ -92,6 +94,9 @@ def main() -> int:
     ap.add_argument("--solve-seconds", type=float, default=30.0)
     ap.add_argument("--lanes", type=int, default=None, help="recreate_lanes (default: the default setting's)")
     ap.add_argument("--chains", type=int, default=None, help="recreate_chains (default: the default setting's)")
+    ap.add_argument("--span", type=int, default=None, help="recreate_span (default: the default setting's)")
+    ap.add_argument("--long-every", type=int, default=None, help="recreate_long_every (default: the default setting's)")
+    ap.add_argument("--counts", nargs="+", type=int, default=[1, 10], help="instances per batch")
     ap.add_argument("--no-solve", action="store_true", help="skip the whole-process solves")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
@@ -100,15 +105,18 @@ def main() -> int:
 
     lanes = args.lanes or Settings().recreate_lanes
     chains = args.chains or Settings().recreate_chains
-    print(f"recreate_lanes = {lanes}, recreate_chains = {chains}")
+    span = Settings().recreate_span if args.span is None else args.span
+    long_every = Settings().recreate_long_every if args.long_every is None else args.long_every
+    print(f"recreate_lanes = {lanes}, recreate_chains = {chains}, recreate_span = {span}, recreate_long_every = {long_every}")
     print("| set | instances | moves/s, 1 device | moves/s, 2 devices | ratio | CPU/wall, 1 device | CPU/wall, 2 devices |")
     print("|---|---|---|---|---|---|---|")
     for name in args.sets:
-        for count in (1, 10):
-            runs = {d: run_pass(name, count, d, args.steps, args.repeats, lanes, chains) for d in (1, 2)}
+        for count in args.counts:
+            runs = {d: run_pass(name, count, d, args.steps, args.repeats, lanes, chains, span, long_every)
+                    for d in (1, 2)}
             med = {d: {k: float(np.median([r[k] for r in rows])) for k in rows[0]} for d, rows in runs.items()}
             ratio = med[2]["moves_per_s"] / med[1]["moves_per_s"]
-            row = {"set": name, "instances": count, "steps": args.steps, "repeats": args.repeats, "lanes": lanes, "chains": chains,
+            row = {"set": name, "instances": count, "steps": args.steps, "repeats": args.repeats, "lanes": lanes, "chains": chains, "span": span, "long_every": long_every,
                    "one_device": med[1],
                    "two_devices": med[2], "ratio": ratio, **runtime_info()}
             with open(args.out, "a") as f:

@@ -80,6 +80,44 @@ def _lanes(inst, windows, completion, lanes=16, seed=0, orbits_per_move=1, reach
     return problem, schedule, keys, found
 
 
+@pytest.mark.parametrize("span", [0, 5, 8])
+def test_a_long_move_ruins_at_most_its_span(cases, span):
+    """Half the moves ruin at most SMALL_SPAN observations, half at most `span` (0: any slice):
+    on orbits of 30 observations every length up to the span occurs and none beyond it."""
+    inst = next(i for i, _ in cases if i.num_orbits >= 2)
+    problem = jax.tree.map(jnp.asarray, pad_instance(inst, SHAPE))
+    schedule = rc.Schedule(seq=jnp.tile(jnp.arange(40, dtype=jnp.int32), (SHAPE[0], 1)), length=jnp.full(SHAPE[0], 30, jnp.int32))
+    keys = jax.random.split(jax.random.PRNGKey(span), 4000)
+    moves = jax.vmap(lambda key: rc.sample_move(problem, schedule, key, span=span))(keys)
+    ruined = np.asarray(moves.resume - moves.cut)
+    assert (np.asarray(moves.orbit) < inst.num_orbits).all() and (np.asarray(moves.resume) <= 30).all()
+    most = 30 if span == 0 else span
+    assert ruined.min() == 0 and ruined.max() <= most
+    assert set(range(min(most, 20) + 1)) <= set(ruined.tolist())  # every length up to the span (or 20) is drawn
+    assert np.mean(ruined <= rc.SMALL_SPAN) > 0.5  # the short half, and long moves that drew a short slice
+
+
+@pytest.mark.parametrize("long_every", [0, 1, 4])
+def test_every_long_every_th_step_lets_long_moves_ruin_any_slice(cases, long_every):
+    """improve_steps hands its lanes span 0 (any slice) on steps i with i % long_every ==
+    long_every - 1 and the given span on the others; the steps 2..9 of a run cut at step 2."""
+    inst, windows = cases[0]
+    problem, schedule = _arrays(inst, windows)
+    seen = []
+
+    def spy(problem, order, schedule, line, span, keys):
+        jax.debug.callback(seen.append, span, ordered=True)
+        return rc.candidates(problem, order, schedule, line, keys, span=span)
+
+    state = rc.init_improve(problem, schedule)
+    run = jax.jit(lambda s, first: rc.improve_steps(problem, s, jax.random.PRNGKey(0), first, 10, 10, 8, spy, span=6,
+                                                    long_every=long_every))
+    jax.block_until_ready(run(state, 2))
+    want = [0 if long_every and i % long_every == long_every - 1 else 6 for i in range(2, 10)]
+    assert [int(x) for x in seen] == want
+    assert (0 in want) == (long_every > 0)
+
+
 @pytest.mark.parametrize("reach", REACHES)
 @pytest.mark.parametrize("completion", rc.COMPLETIONS)
 def test_each_move_equals_the_plain_reference(cases, completion, reach):

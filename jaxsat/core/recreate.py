@@ -1,7 +1,9 @@
 """Ruin and recreate on one orbit: the improvement move of the default pipeline, pure and unbatched.
 
 A schedule holds, per orbit, the observed windows in execution order. One move of one lane:
-  1. pick an orbit k of the instance and a slice [cut, resume) of its sequence (`sample_move`);
+  1. pick an orbit k of the instance and a slice [cut, resume) of its sequence (`sample_move`:
+     half the lanes at most SMALL_SPAN observations, half at most LONG_SPAN, any slice on every
+     LONG_EVERY-th step);
   2. ruin: drop the slice; the head (before `cut`) and the tail (from `resume`) stay as they are;
   3. recreate: from the end of the head, a randomised density completion (the rollout policy of
      `rollout.py`, same random stream) fills the gap with windows that still connect to the tail:
@@ -40,7 +42,15 @@ from ..problem import MAX_ACTIONS, Problem
 from .arrays import array_dataclass
 from .rollout import choose_by_policy, density, rollout_seed, scores_of
 
-SMALL_SPAN = 3  # half the moves ruin at most this many observations (fine moves), half any slice
+SMALL_SPAN = 3  # half the moves ruin at most this many observations (fine moves)
+# ... and the other half at most this many (0: any slice of the orbit). A step's lanes run as one
+# vectorised loop to the longest refill, so one long ruin makes the whole step pay for it, and
+# long ruins rarely pay: 15-300 at 2 s per instance, 1507.6 against 1501.8 with any slice.
+LONG_SPAN = 5
+# Every LONG_EVERY-th step, though, the long moves may ruin any slice: those steps pay for the long
+# refills together and the rest stay short. ONERA-500 at 30 s needs them: 175.50 against 175.34
+# with span 5 alone, 175.38 with any slice (docs/RESULTS.md, "Shorter ruins").
+LONG_EVERY = 4
 EVERY_WINDOW = MAX_ACTIONS  # a `reach` no orbit has: every window is a candidate for every gap
 
 
@@ -204,10 +214,10 @@ def outside_failure(fail: chex.Array) -> chex.Array:
     return before * after
 
 
-def sample_move(problem: Problem, schedule: Schedule, key: chex.PRNGKey, other_than=None) -> Move:
+def sample_move(problem: Problem, schedule: Schedule, key: chex.PRNGKey, other_than=None, span: int = LONG_SPAN) -> Move:
     """A random orbit of the instance (with `other_than`: any other, where there is one), and a
     slice of its sequence: half the lanes a short one (at most SMALL_SPAN observations, possibly
-    none: pure insertion), half any."""
+    none: pure insertion), half a long one (at most `span` observations, [] int, 0: any)."""
     k_orbit, k_cut, k_span, k_kind = jax.random.split(key, 4)
     m = jnp.maximum(problem.num_orbits, 1)
     if other_than is None:
@@ -218,8 +228,9 @@ def sample_move(problem: Problem, schedule: Schedule, key: chex.PRNGKey, other_t
     cut = jax.random.randint(k_cut, (), 0, length + 1)
     room = length - cut
     short = jax.random.bernoulli(k_kind)
-    span = jax.random.randint(k_span, (), 0, jnp.where(short, jnp.minimum(room, SMALL_SPAN), room) + 1)
-    return Move(orbit=k.astype(jnp.int32), cut=cut.astype(jnp.int32), resume=(cut + span).astype(jnp.int32))
+    long_room = jnp.where(span > 0, jnp.minimum(room, span), room)
+    ruined = jax.random.randint(k_span, (), 0, jnp.where(short, jnp.minimum(room, SMALL_SPAN), long_room) + 1)
+    return Move(orbit=k.astype(jnp.int32), cut=cut.astype(jnp.int32), resume=(cut + ruined).astype(jnp.int32))
 
 
 def window_order(problem: Problem) -> WindowOrder:
@@ -361,19 +372,20 @@ def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Tim
 
 
 def candidates(problem: Problem, order: WindowOrder, schedule: Schedule, line: Timeline, keys: chex.Array,
-               completion: str = "random", orbits_per_move: int = 1, reach: int = EVERY_WINDOW) -> Candidate:
+               completion: str = "random", orbits_per_move: int = 1, reach: int = EVERY_WINDOW, span: int = LONG_SPAN) -> Candidate:
     """[B] lanes (lane keys [B, 2]), each a move over `orbits_per_move` (static, 1 or 2) distinct
     orbits: the second is recreated after the first, seeing its new failure products, so a task can
     leave one orbit for another in one move. `reach` (static): candidate windows per gap
-    (`recreate`). Every field gains a leading [B]."""
+    (`recreate`); `span` ([] int, may be traced): the most observations a long move ruins
+    (`sample_move`; 0: any slice). Every field gains a leading [B]."""
     outside = outside_failure(line.fail)  # every lane's first move sees the same other orbits
 
     def lane(key):
         keys = jax.random.split(key, 2 * orbits_per_move + 1)
         rows, refills, moves = line.fail, [], []
-        first = sample_move(problem, schedule, keys[-1])
+        first = sample_move(problem, schedule, keys[-1], span=span)
         for d in range(orbits_per_move):
-            move = first if d == 0 else sample_move(problem, schedule, keys[2 * d], other_than=first.orbit)
+            move = first if d == 0 else sample_move(problem, schedule, keys[2 * d], other_than=first.orbit, span=span)
             move = within_reach(problem, order, schedule, line, move, reach)
             refill = recreate(problem, order, schedule, line, outside if d == 0 else outside_failure(rows), move,
                               keys[2 * d + 1], completion, reach)
@@ -445,18 +457,19 @@ def init_improve(problem: Problem, schedule: Schedule, tolerance=0.0) -> Improve
 
 
 def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes: int, evaluate, cooling=1.0,
-                 every_orbit: bool = False, order: WindowOrder | None = None) -> ImproveState:
+                 every_orbit: bool = False, order: WindowOrder | None = None, span=LONG_SPAN) -> ImproveState:
     """One step: `lanes` candidate moves from the current schedule; the best is applied if it
     raises the value, else a random one that stays within state.tolerance * cooling of the best.
     With `every_orbit` (static; one-orbit moves), where lanes raise the value on several orbits,
     the best lane of every such orbit is applied at once (`combine`) if that, re-valued, beats the
     best lane alone: on instances of ~100 orbits a step then improves many orbits, not one.
-    `evaluate(problem, order, schedule, timeline, lane_keys) -> Candidate [B]` is `candidates`, or
-    its split over devices; `order`: `window_order(problem)` (computed here if None)."""
+    `evaluate(problem, order, schedule, timeline, span, lane_keys) -> Candidate [B]` is
+    `candidates`, or its split over devices; `order`: `window_order(problem)` (computed here if
+    None); `span`: the most observations a long move ruins this step (0: any slice)."""
     order = window_order(problem) if order is None else order
     line = timeline(problem, state.schedule)
     k_lanes, k_pick = jax.random.split(key)
-    found = evaluate(problem, order, state.schedule, line, jax.random.split(k_lanes, lanes))
+    found = evaluate(problem, order, state.schedule, line, span, jax.random.split(k_lanes, lanes))
     # The best lane if it raises the value; else a random lane of those that change the value but
     # stay within `tolerance` of the best (a walk off the local optimum, record-to-record travel).
     improving = found.value > state.value
@@ -487,15 +500,19 @@ def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes
 
 
 def improve_steps(problem: Problem, state: ImproveState, key: chex.PRNGKey, first, stop, horizon, lanes: int, evaluate,
-                  every_orbit: bool = False) -> ImproveState:
+                  every_orbit: bool = False, span: int = LONG_SPAN, long_every: int = LONG_EVERY) -> ImproveState:
     """Steps first..stop-1 of a pass planned for `horizon` steps: step i uses fold_in(key, i) and
     the tolerance cooled linearly, state.tolerance * (1 - i / horizon) (threshold accepting: wide
-    walks early, a pure ascent at the end). A run cut in chunks equals one run."""
+    walks early, a pure ascent at the end). Long moves ruin at most `span` observations, except on
+    every `long_every`-th step (static; 0: never), whose long moves may ruin any slice. A run cut in
+    chunks equals one run."""
 
     order = window_order(problem)  # once per call: the windows do not move
 
     def one(i, s):
         cooling = jnp.clip(1.0 - i / jnp.maximum(horizon, 1), 0.0, 1.0)
-        return improve_step(problem, s, jax.random.fold_in(key, i), lanes, evaluate, cooling, every_orbit, order)
+        any_slice = (i % long_every == long_every - 1) if long_every > 0 else False
+        return improve_step(problem, s, jax.random.fold_in(key, i), lanes, evaluate, cooling, every_orbit, order,
+                            jnp.where(any_slice, 0, span))
 
     return jax.lax.fori_loop(first, stop, one, state)

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 from jax.sharding import PartitionSpec
 
-from ..core.recreate import EVERY_WINDOW, candidates, improve_steps, init_improve
+from ..core.recreate import EVERY_WINDOW, LONG_EVERY, LONG_SPAN, candidates, improve_steps, init_improve
 from ..parallel.layout import Layout, shard, split_lanes
 
 
@@ -40,26 +40,34 @@ def _init(problems, schedules, tolerance):
     return jax.vmap(init_improve, in_axes=(0, 0, None))(problems, schedules, tolerance)
 
 
-def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate, every_orbit: bool = False):
+def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate, every_orbit: bool = False,
+           span: int = LONG_SPAN, long_every: int = LONG_EVERY):
     """The step the improver calls, chunk after chunk (tests wrap it in chex.assert_max_traces)."""
-    return jax.vmap(lambda p, s, k: improve_steps(p, s, k, first, stop, horizon, lanes, evaluate, every_orbit))(problems, states, keys)
+    return jax.vmap(lambda p, s, k: improve_steps(p, s, k, first, stop, horizon, lanes, evaluate, every_orbit, span, long_every))(
+        problems, states, keys)
 
 
 def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, orbits_per_move: int,
-                      layout: Layout, every_orbit: bool = False, reach: int = EVERY_WINDOW) -> tuple[CompiledRecreate, float]:
+                      layout: Layout, every_orbit: bool = False, reach: int = EVERY_WINDOW,
+                      span: int = LONG_SPAN, long_every: int = LONG_EVERY) -> tuple[CompiledRecreate, float]:
     """(the compiled pass for these shapes, compile seconds; 0 when reused). K is already padded
     to `layout` (parallel/layout.py)."""
-    signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout, every_orbit, reach)
+    signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout, every_orbit, reach, span,
+                 long_every)
     if signature in _EXECUTABLES:
         return _EXECUTABLES[signature], 0.0
     t0 = time.perf_counter()
     batch, whole = layout.batch_spec, PartitionSpec()
-    evaluate = split_lanes(partial(candidates, completion=completion, orbits_per_move=orbits_per_move, reach=reach),
-                          layout.lane_shards)
+
+    def lanes_of(problem, order, schedule, line, step_span, lane_keys):  # the step's span is traced: see improve_steps
+        return candidates(problem, order, schedule, line, lane_keys, completion, orbits_per_move, reach, step_span)
+
+    evaluate = split_lanes(lanes_of, layout.lane_shards)
     tolerance = jax.ShapeDtypeStruct((), jnp.float32)
     lowered = jax.jit(shard(layout, _init, (batch, batch, whole), batch)).lower(problems, schedules, tolerance)
     init, states = lowered.compile(), lowered.out_info
-    step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate, every_orbit=every_orbit),
+    step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate, every_orbit=every_orbit, span=span,
+                         long_every=long_every),
                  (batch, batch, batch, whole, whole, whole), batch)
     scalar = jax.ShapeDtypeStruct((), jnp.int32)
     steps_exe = jax.jit(step).lower(problems, states, keys, scalar, scalar, scalar).compile()

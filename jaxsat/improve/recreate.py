@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..check import expected_value
-from ..core.recreate import EVERY_WINDOW, Schedule
+from ..core.recreate import EVERY_WINDOW, LONG_EVERY, LONG_SPAN, Schedule
 from ..engine.recreate import compiled_recreate
 from ..engine.solver import instance_key, next_chunk
 from ..instance import Instance
@@ -81,6 +81,8 @@ def recreate_pass(
     every_orbit: bool = False,
     shape: tuple[int, int, int] | None = None,
     reach: int = EVERY_WINDOW,
+    span: int = LONG_SPAN,
+    long_every: int = LONG_EVERY,
 ) -> list[RecreateResult]:
     """Improve each `starts[i]` (window sequences per orbit). Without `time_limit`: `steps` steps
     per instance; with it: until the seconds are spent (each bucket its share by instance count),
@@ -88,7 +90,9 @@ def recreate_pass(
     keys; the best is kept): rows of the batch like instances, so one instance keeps several
     devices busy without a collective per step, and the result is the same on any device count.
     `every_orbit`: a step may apply the best move of every orbit at once (core.recreate.improve_step).
-    `reach`: candidate windows per gap (core.recreate.recreate).
+    `reach`: candidate windows per gap (core.recreate.recreate); `span`: the most observations a
+    long move ruins (core.recreate.sample_move; 0: any slice), except on every `long_every`-th step
+    (0: never), where it may ruin any slice.
     `targets`: a bucket stops once each of its instances' best value reaches its target (read
     between chunks; without a time limit the chunks are TARGET_CHUNK steps, so the steps run are
     a multiple of it and the same for the same seed). `shape`: every instance in that one bucket."""
@@ -105,7 +109,7 @@ def recreate_pass(
         keys = layout.place(jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1 + r % chains)
                                        for i, r in zip(owner, rows)]))
         compiled, compile_s = compiled_recreate(problems, schedules, keys, lanes, completion, orbits_per_move, layout, every_orbit,
-                                                reach)
+                                                reach, span, long_every)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()
         states = compiled.init(problems, schedules, jnp.float32(tolerance))

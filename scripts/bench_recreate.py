@@ -103,10 +103,11 @@ def main() -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     from jaxsat.settings import Settings
 
-    lanes = args.lanes or Settings().recreate_lanes
-    chains = args.chains or Settings().recreate_chains
-    span = Settings().recreate_span if args.span is None else args.span
-    long_every = Settings().recreate_long_every if args.long_every is None else args.long_every
+    defaults = Settings()
+    lanes = args.lanes or defaults.recreate_lanes
+    chains = args.chains or defaults.recreate_chains
+    span = defaults.recreate_span if args.span is None else args.span
+    long_every = defaults.recreate_long_every if args.long_every is None else args.long_every
     print(f"recreate_lanes = {lanes}, recreate_chains = {chains}, recreate_span = {span}, recreate_long_every = {long_every}")
     print("| set | instances | moves/s, 1 device | moves/s, 2 devices | ratio | CPU/wall, 1 device | CPU/wall, 2 devices |")
     print("|---|---|---|---|---|---|---|")

@@ -105,9 +105,11 @@ class Settings:
         "recreate pass: where lanes improve several orbits in one step, apply the best move of each at once "
         "(kept when the combination, re-valued, beats the best single move); the default, "
         "--no-recreate-every-orbit: one move per step")))
-    recreate_reach: int = _setting(EVERY_WINDOW, Rule(int, minimum=1, maximum=EVERY_WINDOW, help=(
+    recreate_reach: int = _setting(0, Rule(int, minimum=0, maximum=EVERY_WINDOW, help=(
         "recreate pass: candidate windows per gap, the ones that can open first after it (fewer: cheaper "
-        "lanes, shorter ruins; at least the orbit's windows, as the default: every window)")))
+        "lanes, shorter ruins; at least the orbit's windows: every window; 0, the default: 1.25 times the most "
+        "windows an orbit has open at once, in steps of 32, where that is at most a quarter of the widest orbit, else "
+        "every window)")))
     recreate_span: int = _setting(LONG_SPAN, Rule(int, minimum=0, help=(
         "recreate pass: the most observations a long move ruins (half the moves ruin at most 3, half at most "
         "this; 0: any slice of the orbit)")))

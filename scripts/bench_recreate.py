@@ -39,17 +39,20 @@ from scripts.bench_time_limit import instances_of
 from jaxsat.baselines.greedy import greedy_until
 from jaxsat.improve.recreate import recreate_pass
 from jaxsat.settings import Settings
+import jaxsat.core.recreate
+if {groups} is not None:
+    jaxsat.core.recreate.LANE_GROUPS = {groups}
 s = Settings(recreate_lanes={lanes}, recreate_chains={chains})
 insts = instances_of({name!r}, {count})
 starts = [greedy_until(i, None)[0] for i in insts]
 recreate_pass(insts, starts, s.recreate_lanes, 2, devices={devices}, orbits_per_move=s.recreate_orbits,
-              chains=s.recreate_chains, span={span}, long_every={long_every})  # compile
+              chains=s.recreate_chains, span={span}, long_every={long_every}, reach={reach})  # compile
 rows = []
 for _ in range({repeats}):
     t0 = time.perf_counter()
     r = recreate_pass(insts, starts, s.recreate_lanes, {steps}, devices={devices}, tolerance=s.recreate_tolerance,
                       orbits_per_move=s.recreate_orbits, chains=s.recreate_chains, span={span},
-                      long_every={long_every})
+                      long_every={long_every}, reach={reach})
     wall = time.perf_counter() - t0
     seconds = r[0].seconds * len(insts)
     rows.append({{"moves_per_s": {steps} * s.recreate_lanes * s.recreate_chains * len(insts) / seconds, "cpu_per_wall": r[0].cpu_per_wall,
@@ -59,9 +62,10 @@ print(json.dumps(rows))
 
 
 def run_pass(name: str, count: int, devices: int, steps: int, repeats: int, lanes: int, chains: int, span: int,
-             long_every: int) -> list[dict]:
+             long_every: int, groups: int | None = None, reach: int = 0) -> list[dict]:
     code = textwrap.dedent(PASS.format(devices=devices, root=str(ROOT), name=name, count=count, steps=steps, repeats=repeats,
-                                       lanes=lanes, chains=chains, span=span, long_every=long_every))
+                                       lanes=lanes, chains=chains, span=span, long_every=long_every, groups=groups,
+                                       reach=reach))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     if p.returncode != 0:
         raise SystemExit(p.stderr[-3000:])
@@ -96,6 +100,9 @@ def main() -> int:
     ap.add_argument("--chains", type=int, default=None, help="recreate_chains (default: the default setting's)")
     ap.add_argument("--span", type=int, default=None, help="recreate_span (default: the default setting's)")
     ap.add_argument("--long-every", type=int, default=None, help="recreate_long_every (default: the default setting's)")
+    ap.add_argument("--reach", type=int, default=None, help="recreate_reach (default: the default setting's)")
+    ap.add_argument("--lane-groups", type=int, default=None,
+                    help="core.recreate.LANE_GROUPS (default: the module's; results are the same, only the speed differs)")
     ap.add_argument("--counts", nargs="+", type=int, default=[1, 10], help="instances per batch")
     ap.add_argument("--no-solve", action="store_true", help="skip the whole-process solves")
     ap.add_argument("--out", type=Path, required=True)
@@ -108,17 +115,22 @@ def main() -> int:
     chains = args.chains or defaults.recreate_chains
     span = defaults.recreate_span if args.span is None else args.span
     long_every = defaults.recreate_long_every if args.long_every is None else args.long_every
-    print(f"recreate_lanes = {lanes}, recreate_chains = {chains}, recreate_span = {span}, recreate_long_every = {long_every}")
+    from jaxsat.core.recreate import LANE_GROUPS
+
+    reach = defaults.recreate_reach if args.reach is None else args.reach
+    groups = LANE_GROUPS if args.lane_groups is None else args.lane_groups
+    print(f"recreate_lanes = {lanes}, recreate_chains = {chains}, recreate_span = {span}, recreate_long_every = {long_every}, "
+          f"recreate_reach = {reach}, lane groups = {groups}")
     print("| set | instances | moves/s, 1 device | moves/s, 2 devices | ratio | CPU/wall, 1 device | CPU/wall, 2 devices |")
     print("|---|---|---|---|---|---|---|")
     for name in args.sets:
         for count in args.counts:
-            runs = {d: run_pass(name, count, d, args.steps, args.repeats, lanes, chains, span, long_every)
+            runs = {d: run_pass(name, count, d, args.steps, args.repeats, lanes, chains, span, long_every, groups, reach)
                     for d in (1, 2)}
             med = {d: {k: float(np.median([r[k] for r in rows])) for k in rows[0]} for d, rows in runs.items()}
             ratio = med[2]["moves_per_s"] / med[1]["moves_per_s"]
             row = {"set": name, "instances": count, "steps": args.steps, "repeats": args.repeats, "lanes": lanes, "chains": chains, "span": span, "long_every": long_every,
-                   "one_device": med[1],
+                   "lane_groups": groups, "reach": reach, "one_device": med[1],
                    "two_devices": med[2], "ratio": ratio, **runtime_info()}
             with open(args.out, "a") as f:
                 f.write(json.dumps(row) + "\n")
@@ -130,7 +142,8 @@ def main() -> int:
     print(f"| set | whole `jaxsat solve --time-limit {args.solve_seconds:g}` process: wall s | CPU s | CPU/wall |")
     print("|---|---|---|---|")
     for name in args.sets:
-        w = whole_solve(name, args.solve_seconds, ["--recreate-lanes", str(lanes), "--recreate-chains", str(chains)])
+        w = whole_solve(name, args.solve_seconds, ["--recreate-lanes", str(lanes), "--recreate-chains", str(chains),
+                                                   "--recreate-reach", str(reach)])
         with open(args.out, "a") as f:
             f.write(json.dumps({"set": name, "whole_solve": w, "time_limit": args.solve_seconds, "lanes": lanes, "chains": chains,
                                 **runtime_info()}) + "\n")

@@ -11,7 +11,8 @@ from jaxsat.check import check_schedule, expected_value
 from jaxsat.core import recreate as rc
 from jaxsat.core.rollout import action_scores, rollout_seed
 from jaxsat.engine import recreate as engine_recreate
-from jaxsat.improve.recreate import recreate_pass, schedule_arrays
+from jaxsat.improve import recreate as improve_recreate
+from jaxsat.improve.recreate import auto_reach, most_open, recreate_pass, schedule_arrays
 from jaxsat.parallel.layout import choose_layout
 from jaxsat.problem import pad_instance, stack_problems
 from jaxsat.schedule import checked_document, realize, realize_orbit
@@ -147,6 +148,25 @@ def test_each_move_equals_the_plain_reference(cases, completion, reach):
     assert clipped >= 5 if reach < w else clipped == 0  # a short reach does end slices early (measured: 9 of 640 lanes)
 
 
+def test_lane_groups_change_no_result(cases):
+    """Refilling the lanes in batches sorted by ruin length (LANE_GROUPS) gives every lane the same
+    move, refill and value, bit for bit, as one batch: 3 groups of 16 lanes pad the last batch."""
+    grouped = {g: jax.jit(lambda p, s, line, keys, span, g=g: rc.candidates(p, rc.window_order(p), s, line, keys, span=span, groups=g))
+               for g in (1, 3, 4)}
+    differ = 0
+    for case, (inst, windows) in enumerate(cases[:12]):
+        problem, schedule = _arrays(inst, windows)
+        line = _timeline(problem, schedule)
+        keys = jax.random.split(jax.random.PRNGKey(500 + case), 16)
+        for span in (0, 2):
+            one = grouped[1](problem, schedule, line, keys, span)
+            ruined = np.asarray(one.move.resume - one.move.cut)[:, 0]
+            differ += len(set(ruined.tolist())) > 1  # the sort does reorder these lanes
+            for g in (3, 4):
+                chex.assert_trees_all_equal(one, grouped[g](problem, schedule, line, keys, span))
+    assert differ >= 12
+
+
 @pytest.mark.parametrize("orbits_per_move,reach", [(1, REACHES[0]), (2, REACHES[0]), (1, REACHES[1])])
 def test_every_candidate_is_feasible_and_valued_as_the_checker_does(cases, orbits_per_move, reach):
     moved = 0
@@ -205,6 +225,23 @@ def test_every_orbit_combination_applies_each_orbits_best_improving_lane(cases):
     every = recreate_pass(instances, starts, lanes=16, steps=30, seed=2, every_orbit=True)
     for inst, start, r in zip(instances, starts, every):
         assert r.value >= expected_value(inst, start) and r.value == expected_value(inst, r.windows)
+
+
+def test_the_automatic_reach_covers_the_most_windows_open_at_once(cases, monkeypatch):
+    """most_open == a count at every window's start and latest start; auto_reach is REACH_SLACK
+    times it in REACH_STEP steps, or every window where that is over REACH_SHARE of the widest orbit's."""
+    monkeypatch.setattr(improve_recreate, "REACH_STEP", 2)
+    kinds = set()
+    for inst, _ in cases:
+        counts = [int(np.sum((o.start <= t) & (o.latest_start >= t))) for o in inst.orbits
+                  for t in np.concatenate([o.start, o.latest_start])]
+        assert most_open(inst) == max(counts, default=0)
+        reach, widest = auto_reach([inst]), max(o.num_windows for o in inst.orbits)
+        need = 2 * max(1, int(np.ceil(1.25 * max(counts, default=0) / 2)))
+        assert reach == (rc.EVERY_WINDOW if need > widest / 4 else need)
+        kinds.add(reach == rc.EVERY_WINDOW)
+        kinds.add(max(counts) > 1)
+    assert kinds == {True, False}  # both branches, and agile orbits with overlapping windows
 
 
 @pytest.fixture(scope="module")

@@ -14,10 +14,13 @@ A schedule holds, per orbit, the observed windows in execution order. One move o
      orbits' failure products enter the density priority, so a task already seen elsewhere is
      worth less here: redundancy is placed where it pays).
 B lanes are one vectorised batch (`candidates`; with `orbits_per_move` 2 a second orbit is rebuilt
-after the first). With `reach` R < W a gap is refilled from the R windows of the orbit that can
+after the first); one-orbit lanes refill in LANE_GROUPS batches sorted by ruin length, since a
+batch's loop runs to its longest refill. What every lane reads of the other orbits is gathered once
+per step (`Marginals`), so a lane's work is [W]-vectors, no [N] scatter. With `reach` R < W a gap is refilled from the R windows of the orbit that can
 open first after the head (`window_order`, `reach_from`), and the slice ends before the first
 observation outside them (`within_reach`), so a lane costs R, not W, per window put in; the
-default is every window (R >= W: the measured ONERA and 15-300 runs were no better with 128).
+pipeline's default picks R from the most windows an orbit has open at once (improve.recreate.auto_reach:
+32 on 15-300, at 2 s per instance +0.23 % over every window; every window on ONERA and 9-60).
 `improve_step` applies the best lane if it raises the value, else a random lane that stays within
 a tolerance of the best value (record-to-record travel; `improve_steps` cools the tolerance
 linearly to 0 over the planned steps), and keeps the best schedule seen apart.
@@ -51,6 +54,9 @@ LONG_SPAN = 5
 # refills together and the rest stay short. ONERA-500 at 30 s needs them: 175.50 against 175.34
 # with span 5 alone, 175.38 with any slice (docs/RESULTS.md, "Shorter ruins").
 LONG_EVERY = 4
+# One-orbit lanes refill in this many batches, sorted by the observations they ruin: a batch's loop
+# runs to its own longest refill, not the step's (same results, less idle lane work).
+LANE_GROUPS = 4
 EVERY_WINDOW = MAX_ACTIONS  # a `reach` no orbit has: every window is a candidate for every gap
 
 
@@ -111,7 +117,24 @@ class Refill:
     value: chex.Array  # [] float32, the whole schedule's expected profit with the gap so filled
     segment: chex.Array  # [W] int32, the windows put in the gap, in order, -1 after `count`
     count: chex.Array  # [] int32
-    orbit_fail: chex.Array  # [N] float32, the orbit's new failure-product row
+
+
+@array_dataclass
+class Marginals:
+    """What every lane of a step reads of the schedule (`marginals`), computed once per step. A
+    task has at most one window per orbit, so with O_ki the product of (1 - p) over the task's
+    observations outside orbit k, a schedule whose orbit k observes the windows S is worth
+
+        sum_i w_i (1 - O_ki) + sum_{j in S} w_(task j) O_k(task j) p_j   (= base_k + gains of S):
+
+    a lane's value and its candidates' priorities are then gathers and sums over windows, with no
+    [N] scatter per lane (which XLA's CPU backend runs one update at a time)."""
+
+    outside: chex.Array  # [M, W] float32, O_k(task j) per window
+    gain: chex.Array  # [M, W] float32, w O p: what observing the window adds to the value
+    base: chex.Array  # [M] float32, the value with orbit k observing nothing
+    kept: chex.Array  # [M, W + 1] float32, the gains of positions < t of each orbit's sequence
+    position: chex.Array  # [M, W] int32, each window's position in its orbit's sequence (W: not observed)
 
 
 @array_dataclass
@@ -214,6 +237,22 @@ def outside_failure(fail: chex.Array) -> chex.Array:
     return before * after
 
 
+def marginals(problem: Problem, schedule: Schedule, fail: chex.Array) -> Marginals:
+    """The step's `Marginals`; fail: [M, N] failure products per orbit (`Timeline.fail`)."""
+    m, w = schedule.seq.shape
+    others = outside_failure(fail)  # [M, N]
+    outside = jnp.take_along_axis(others, problem.task, axis=1)  # [M, W]
+    gain = problem.profit[problem.task] * outside * problem.p
+    base = jnp.sum(problem.profit * (1.0 - others), axis=1)
+    pos = jnp.arange(w)
+    observed = pos[None, :] < schedule.length[:, None]
+    safe = jnp.maximum(schedule.seq, 0)
+    kept = jnp.cumsum(jnp.where(observed, jnp.take_along_axis(gain, safe, axis=1), 0.0), axis=1)
+    position = jnp.full((m, w), w, jnp.int32).at[jnp.arange(m)[:, None], safe].min(jnp.where(observed, pos[None, :], w))
+    return Marginals(outside=outside, gain=gain, base=base, kept=jnp.concatenate([jnp.zeros((m, 1)), kept], axis=1),
+                     position=position)
+
+
 def sample_move(problem: Problem, schedule: Schedule, key: chex.PRNGKey, other_than=None, span: int = LONG_SPAN) -> Move:
     """A random orbit of the instance (with `other_than`: any other, where there is one), and a
     slice of its sequence: half the lanes a short one (at most SMALL_SPAN observations, possibly
@@ -274,7 +313,7 @@ def within_reach(problem: Problem, order: WindowOrder, schedule: Schedule, line:
 COMPLETIONS = ("random", "greedy")
 
 
-def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Timeline, outside: chex.Array, move: Move,
+def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Timeline, marg: Marginals, move: Move,
              key: chex.PRNGKey, completion: str = "random", reach: int = EVERY_WINDOW) -> Refill:
     """One lane: ruin `move`'s slice (already `within_reach`) and refill the gap (module doc) from
     the `reach` (static) windows of orbit k that can open in it (`reach_from`). `completion`
@@ -283,8 +322,8 @@ def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Tim
     densest fitting window, always), for the ablation: then lanes differ only by their move.
 
     Each window's task is its own in the orbit, so putting a window in changes the failure product
-    of no other candidate: the loop works on [reach] vectors, and the [N] products are updated
-    once, at the end."""
+    of no other candidate: the loop works on [reach] vectors, and the value is the step's
+    `Marginals` plus the gains of the windows put in."""
     w = problem.task.shape[1]
     g = min(reach, w)
     k, cut, resume = move.orbit, move.cut, move.resume
@@ -299,9 +338,8 @@ def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Tim
     # The tail's slew from its old predecessor is replaced by the one from the last window put in.
     tail_energy = line.energy[k, length] - line.energy[k, resume] - jnp.where(has_tail, line.slew_in[k, jnp.minimum(resume, w - 1)], 0.0)
     pos = jnp.arange(w)
-    keep = (pos < cut) | ((pos >= resume) & (pos < length))
-    used = jnp.zeros(w, bool).at[jnp.maximum(seq, 0)].max(keep)
-    kept_fail = observed_failure(problem, k, seq, keep, jnp.ones_like(outside[0]))
+    at = marg.position[k]  # [W] each window's position in the sequence (W: not observed)
+    used = (at < cut) | ((at >= resume) & (at < length))  # kept: not a candidate
 
     # The candidates, gathered once: window ids [G] and everything the loop reads of them.
     if g == w:  # every window, in id order: rows are read whole (slices, cheaper than gathers)
@@ -323,7 +361,9 @@ def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Tim
     task = pick(problem.task)
     start, latest, duration = pick(problem.start), pick(problem.latest), pick(problem.duration)
     memory_need, energy_need, p = pick(problem.memory_need), pick(problem.energy_need), pick(problem.p)
-    profit, fail = problem.profit[task], (outside[k] * kept_fail)[task]
+    # A candidate's task is observed in this orbit by no kept window (its only window here is
+    # the candidate), so its failure product is the other orbits' alone.
+    profit, fail, gain = problem.profit[task], pick(marg.outside), pick(marg.gain)
     into_tail_setup = jnp.where(has_tail, into(problem.setup, first), 0.0)
     into_tail_slew = jnp.where(has_tail, into(problem.slew, first), 0.0)
     ids = jnp.append(cand, w)  # "close the gap" draws the id W, as the end action does in a rollout
@@ -331,7 +371,7 @@ def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Tim
     slot = jnp.arange(g)
 
     def body(carry):
-        t, last, time, memory, energy, taken, segment, _ = carry
+        t, last, time, memory, energy, taken, segment, added, _ = carry
         has_last = last >= 0
         row = jnp.maximum(last, 0)
         setup_row, slew_row = pick(problem.setup, row), pick(problem.slew, row)
@@ -361,35 +401,45 @@ def recreate(problem: Problem, order: WindowOrder, schedule: Schedule, line: Tim
             jnp.where(go, energy + energy_need[c] + slew[c], energy),
             taken | (go & (slot == c)),
             jnp.where(go & (pos == t), cand[c], segment),
+            jnp.where(go, added + gain[c], added),
             go,
         )
 
     start_carry = (jnp.int32(0), head_last.astype(jnp.int32), head_time, line.memory[k, cut], line.energy[k, cut], used[cand],
-                   jnp.full(w, -1, jnp.int32), jnp.bool_(True))
-    count, *_, segment, _ = jax.lax.while_loop(lambda c: c[-1], body, start_carry)
-    orbit_fail = observed_failure(problem, k, segment, segment >= 0, kept_fail)
-    return Refill(value=jnp.sum(problem.profit * (1.0 - outside[k] * orbit_fail)), segment=segment, count=count, orbit_fail=orbit_fail)
+                   jnp.full(w, -1, jnp.int32), jnp.float32(0.0), jnp.bool_(True))
+    count, *_, segment, added, _ = jax.lax.while_loop(lambda c: c[-1], body, start_carry)
+    kept = marg.kept[k, cut] + (marg.kept[k, length] - marg.kept[k, resume])
+    return Refill(value=marg.base[k] + kept + added, segment=segment, count=count)
 
 
 def candidates(problem: Problem, order: WindowOrder, schedule: Schedule, line: Timeline, keys: chex.Array,
-               completion: str = "random", orbits_per_move: int = 1, reach: int = EVERY_WINDOW, span: int = LONG_SPAN) -> Candidate:
+               completion: str = "random", orbits_per_move: int = 1, reach: int = EVERY_WINDOW, span: int = LONG_SPAN,
+               groups: int | None = None) -> Candidate:
     """[B] lanes (lane keys [B, 2]), each a move over `orbits_per_move` (static, 1 or 2) distinct
     orbits: the second is recreated after the first, seeing its new failure products, so a task can
     leave one orbit for another in one move. `reach` (static): candidate windows per gap
     (`recreate`); `span` ([] int, may be traced): the most observations a long move ruins
     (`sample_move`; 0: any slice). Every field gains a leading [B]."""
-    outside = outside_failure(line.fail)  # every lane's first move sees the same other orbits
+    marg = marginals(problem, schedule, line.fail)  # every lane's first move sees the same other orbits
+    groups = LANE_GROUPS if groups is None else groups
+    if orbits_per_move == 1 and groups > 1:
+        return _grouped_candidates(problem, order, schedule, line, marg, keys, completion, reach, span, groups)
 
     def lane(key):
         keys = jax.random.split(key, 2 * orbits_per_move + 1)
-        rows, refills, moves = line.fail, [], []
+        refills, moves, seen = [], [], marg
         first = sample_move(problem, schedule, keys[-1], span=span)
         for d in range(orbits_per_move):
             move = first if d == 0 else sample_move(problem, schedule, keys[2 * d], other_than=first.orbit, span=span)
             move = within_reach(problem, order, schedule, line, move, reach)
-            refill = recreate(problem, order, schedule, line, outside if d == 0 else outside_failure(rows), move,
-                              keys[2 * d + 1], completion, reach)
-            rows = rows.at[move.orbit].set(refill.orbit_fail)
+            if d > 0:  # the second orbit sees the first one's new failure products
+                k = moves[0].orbit
+                row, length = splice_row(schedule.seq[k], schedule.length[k], moves[0].cut, moves[0].resume, refills[0].segment,
+                                         refills[0].count)
+                rows = line.fail.at[k].set(observed_failure(problem, k, row, jnp.arange(row.shape[0]) < length,
+                                                            jnp.ones_like(line.fail[k])))
+                seen = marginals(problem, schedule, rows)
+            refill = recreate(problem, order, schedule, line, seen, move, keys[2 * d + 1], completion, reach)
             refills.append(refill)
             moves.append(move)
         active = jnp.arange(orbits_per_move) < jnp.minimum(problem.num_orbits, orbits_per_move)
@@ -399,6 +449,34 @@ def candidates(problem: Problem, order: WindowOrder, schedule: Schedule, line: T
                          count=jnp.stack([r.count for r in refills]), active=active)
 
     return jax.vmap(lane)(keys)
+
+
+def _grouped_candidates(problem: Problem, order: WindowOrder, schedule: Schedule, line: Timeline, marg: Marginals,
+                        keys: chex.Array, completion: str, reach: int, span, groups: int) -> Candidate:
+    """`candidates` of one-orbit moves, the refills run in `groups` (static) batches of lanes
+    sorted by how many observations they ruin: a batch's loop runs to its own longest refill, not
+    the step's. Same lanes, same keys, same values as one batch; only the order of work differs."""
+    b = keys.shape[0]
+    split = jax.vmap(lambda key: jax.random.split(key, 3))(keys)  # as `lane` splits a one-orbit lane's key
+
+    def move_of(ks):
+        return within_reach(problem, order, schedule, line, sample_move(problem, schedule, ks[-1], span=span), reach)
+
+    moves = jax.vmap(move_of)(split)
+    by_length = jnp.argsort(moves.resume - moves.cut, stable=True)
+    per = -(-b // groups)
+    slots = jnp.minimum(jnp.arange(groups * per), b - 1).reshape(groups, per)  # the last lane repeats as padding
+    refills = []
+    for g in range(groups):
+        lanes = by_length[slots[g]]
+        move = jax.tree.map(lambda x, lanes=lanes: x[lanes], moves)
+        refills.append(jax.vmap(lambda m, k: recreate(problem, order, schedule, line, marg, m, k, completion, reach))(
+            move, split[lanes, 1]))
+    done = jax.tree.map(lambda *x: jnp.concatenate(x), *refills)
+    back = jnp.zeros(b, jnp.int32).at[by_length[slots.reshape(-1)]].set(jnp.arange(groups * per, dtype=jnp.int32))
+    refill = jax.tree.map(lambda x: x[back], done)
+    return Candidate(value=refill.value, move=jax.tree.map(lambda x: x[:, None], moves), segment=refill.segment[:, None],
+                     count=refill.count[:, None], active=jnp.broadcast_to(problem.num_orbits >= 1, (b, 1)))
 
 
 def splice_row(seq: chex.Array, length: chex.Array, cut, resume, segment: chex.Array, count) -> tuple[chex.Array, chex.Array]:

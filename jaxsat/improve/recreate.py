@@ -29,6 +29,35 @@ from ..schedule import realize
 
 # Steps between two reads of the best values when a target may stop the pass without a time limit.
 TARGET_CHUNK = 25
+# The automatic reach (`reach` 0): a gap is offered REACH_SLACK times the most windows an orbit has
+# open at one instant, in multiples of REACH_STEP (at least one), where that is at most REACH_SHARE
+# of the widest orbit's windows (where it is not, the few left out of a gap cost more than they
+# save); every window elsewhere. 15-300 (25 open at most, 235 windows): 32,
+# and at 2 s per instance 1513.98 against 1510.47 with every window, 1511.01 with 64, 1485.5 with 16
+# (4 / 4 / 2 seeds); ONERA-500 (160 open of 338): 175.46 with 224 against 175.67 with every window,
+# 171.45 with 32; 9-60 (40 windows) lost with 32 (docs/RESULTS.md, "Lanes by ruin length").
+AUTO_REACH = 0
+REACH_SLACK = 1.25
+REACH_STEP = 32
+REACH_SHARE = 0.25
+
+
+def most_open(inst: Instance) -> int:
+    """The most windows of one orbit of `inst` open at one instant ([start, latest start] intervals)."""
+    most = 0
+    for o in inst.orbits:
+        if o.num_windows:
+            start, latest = np.sort(o.start), np.sort(o.latest_start)
+            # at each start x: windows started by x, less those whose latest start is before x
+            most = max(most, int(np.max(np.searchsorted(start, start, side="right") - np.searchsorted(latest, start, side="left"))))
+    return most
+
+
+def auto_reach(instances: Sequence[Instance]) -> int:
+    """The reach `reach` 0 stands for, for one bucket of `instances` (EVERY_WINDOW: every window)."""
+    need = REACH_STEP * max(1, int(np.ceil(REACH_SLACK * max(most_open(i) for i in instances) / REACH_STEP)))
+    widest = max(o.num_windows for i in instances for o in i.orbits)
+    return EVERY_WINDOW if need > REACH_SHARE * widest else need
 
 
 @dataclass
@@ -40,6 +69,7 @@ class RecreateResult:
     accepted: int  # moves applied in its best chain, plateau moves included
     improved: int  # moves that raised that chain's best value
     lanes: int  # candidate moves per step over all its chains
+    reach: int  # candidate windows per gap its bucket used (EVERY_WINDOW: every window)
     seconds: float  # this instance's share of the pass's time, compile excluded
     compile_seconds: float  # compile time of its bucket (0 when reused)
     cpu_per_wall: float  # process CPU seconds / wall seconds over its bucket's steps: how busy the cores were
@@ -50,7 +80,8 @@ class RecreateResult:
 
     def details(self) -> dict:
         return {"name": "recreate", "steps": self.steps, "lanes": self.lanes, "accepted": self.accepted,
-                "improved": self.improved, "start_value": self.start_value}
+                "improved": self.improved, "start_value": self.start_value,
+                "reach": "every window" if self.reach >= EVERY_WINDOW else self.reach}
 
 
 def schedule_arrays(inst: Instance, windows: list[list[int]], shape: tuple[int, int, int]) -> Schedule:
@@ -90,7 +121,8 @@ def recreate_pass(
     keys; the best is kept): rows of the batch like instances, so one instance keeps several
     devices busy without a collective per step, and the result is the same on any device count.
     `every_orbit`: a step may apply the best move of every orbit at once (core.recreate.improve_step).
-    `reach`: candidate windows per gap (core.recreate.recreate); `span`: the most observations a
+    `reach`: candidate windows per gap (core.recreate.recreate; AUTO_REACH: `auto_reach` of each
+    bucket); `span`: the most observations a
     long move ruins (core.recreate.sample_move; 0: any slice), except on every `long_every`-th step
     (0: never), where it may ruin any slice.
     `targets`: a bucket stops once each of its instances' best value reaches its target (read
@@ -108,8 +140,9 @@ def recreate_pass(
         schedules = layout.place(jax.tree.map(lambda *x: np.stack(x), *[schedule_arrays(instances[i], starts[i], bucket) for i in owner]))
         keys = layout.place(jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1 + r % chains)
                                        for i, r in zip(owner, rows)]))
+        bucket_reach = auto_reach([instances[i] for i in members]) if reach == AUTO_REACH else reach
         compiled, compile_s = compiled_recreate(problems, schedules, keys, lanes, completion, orbits_per_move, layout, every_orbit,
-                                                reach, span, long_every)
+                                                bucket_reach, span, long_every)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()
         states = compiled.init(problems, schedules, jnp.float32(tolerance))
@@ -145,16 +178,17 @@ def recreate_pass(
         host = jax.tree.map(np.asarray, states)
         for m, i in enumerate(members):
             chain = m * chains + int(np.argmax(host.best_value[m * chains: (m + 1) * chains]))  # the first of equals
-            results[i] = _finish(instances[i], starts[i], host, chain, done, lanes * chains, seconds / len(members), compile_s, busy)
+            results[i] = _finish(instances[i], starts[i], host, chain, done, lanes * chains, bucket_reach, seconds / len(members),
+                                 compile_s, busy)
     return results
 
 
-def _finish(inst: Instance, start: list[list[int]], host, row: int, steps: int, lanes: int, seconds: float, compile_s: float,
-            busy: float):
+def _finish(inst: Instance, start: list[list[int]], host, row: int, steps: int, lanes: int, reach: int, seconds: float,
+            compile_s: float, busy: float):
     seq, length = host.best.seq[row], host.best.length[row]
     windows = realize(inst, [[int(j) for j in seq[k, : length[k]]] for k in range(inst.num_orbits)]).windows
     value, start_value = expected_value(inst, windows), expected_value(inst, start)
     if value < start_value:
         windows, value = [list(s) for s in start], start_value
-    return RecreateResult(windows, value, start_value, steps, int(host.accepted[row]), int(host.improved[row]), lanes, seconds,
-                          compile_s, busy)
+    return RecreateResult(windows, value, start_value, steps, int(host.accepted[row]), int(host.improved[row]), lanes,
+                          min(reach, EVERY_WINDOW), seconds, compile_s, busy)

@@ -473,8 +473,8 @@ def _grouped_candidates(problem: Problem, order: WindowOrder, schedule: Schedule
         refills.append(jax.vmap(lambda m, k: recreate(problem, order, schedule, line, marg, m, k, completion, reach))(
             move, split[lanes, 1]))
     done = jax.tree.map(lambda *x: jnp.concatenate(x), *refills)
-    back = jnp.zeros(b, jnp.int32).at[by_length[slots.reshape(-1)]].set(jnp.arange(groups * per, dtype=jnp.int32))
-    refill = jax.tree.map(lambda x: x[back], done)
+    # done's first b rows are the lanes in by_length order (padding only after them): invert the sort
+    refill = jax.tree.map(lambda x: x[jnp.argsort(by_length)], done)
     return Candidate(value=refill.value, move=jax.tree.map(lambda x: x[:, None], moves), segment=refill.segment[:, None],
                      count=refill.count[:, None], active=jnp.broadcast_to(problem.num_orbits >= 1, (b, 1)))
 

@@ -139,7 +139,8 @@ def test_timed_bound_under_a_limit_warms_up_on_the_knapsack_and_compiles_once(ti
     assert prepared is not None and traced._cache_size() == 2
     results = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=1e9, prepared=prepared)
     assert traced._cache_size() == 2
-    assert all(r.iterations == 120 and r.orbit_term == "timed" and r.grid_step == 0.25 for r in results)
+    # the WARM_STEPS knapsack steps come on top of the 120 timed ones
+    assert all(r.iterations == lagrange.WARM_STEPS + 120 and r.orbit_term == "timed" and r.grid_step == 0.25 for r in results)
     assert all(r.bound >= v - 1e-9 for r, v in zip(results, optima[pick]))
 
 
@@ -157,7 +158,7 @@ def test_a_time_limited_bound_starts_no_chunk_its_share_cannot_hold(tiny_pairs):
     slow = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:5], {"timed": 1e3}))
     assert all(r.orbit_term == "knapsack" and r.iterations == lagrange.WARM_STEPS for r in slow)
     cheap = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:5], {"timed": 0.0}))
-    assert all(r.orbit_term == "timed" and r.iterations == 120 for r in cheap)
+    assert all(r.orbit_term == "timed" and r.iterations == lagrange.WARM_STEPS + 120 for r in cheap)  # the warm-up on top
     assert all(c.bound <= s.bound + 1e-9 for c, s in zip(cheap, slow))
 
 

@@ -100,11 +100,14 @@ LABEL_WORK = 8e6
 PATIENCE = 10
 MIN_GAIN = 1e-4
 # A timed step costs much more than a knapsack step (15-300, 3 instances: 290 ms against 9 ms),
-# so an agile batch first takes up to WARM_STEPS knapsack steps (at most WARM_SHARE of a time
-# limit; the knapsack term converges there) and the timed steps go on from their prices in chunks
-# of a TIMED_CHUNK-th of a chunk (one step), each started only where its measured cost still fits
-# the share. Every iterate of either is a valid bound.
-WARM_STEPS = 100
+# so under a time limit an agile batch first takes up to WARM_STEPS knapsack steps (at most
+# WARM_SHARE of the limit; they come on top of the `iterations` timed steps) and the timed steps
+# go on from their prices in chunks of a TIMED_CHUNK-th of a chunk (one step), each started only
+# where its measured cost still fits the share. Every iterate of either is a valid bound. With the
+# time cuts the knapsack term converges later than it did: from the 10 s schedules of 15-300, in
+# a 3 / 6 / 12 s share (10 / 20 / 40 s per instance), 100 warm-up steps give 5.42 / 4.70 / 4.25 %,
+# 200 give 4.90 / 4.33 / 3.97 % (150: 4.93 % in 3 s; 50: 5.63 %); docs/RESULTS.md "Upper bounds".
+WARM_STEPS = 200
 WARM_SHARE = 0.5
 TIMED_CHUNK = 10
 # The timed phase runs only where TIMED_ROOM of its steps fit the share after the warm-up: one
@@ -535,12 +538,12 @@ def _batch(instances: Sequence[Instance], step: float | None = None):
 
 def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[tuple[str, int, int]]:
     """[(kernel, steps, chunk)] the descent runs in order; `timed`: under a time limit, where an
-    agile batch starts with knapsack steps (WARM_STEPS; without a limit they cost more than they
-    save: 15-300, 300 steps, 3.30 % cold against 3.93 % after 100 knapsack steps)."""
+    agile batch starts with WARM_STEPS knapsack steps before its `iterations` timed ones (without
+    a limit they cost more than they save: 15-300, 300 steps, 3.30 % cold against 3.93 % after 100
+    knapsack steps)."""
     if kernel != "timed" or not timed:
         return [(kernel, iterations, chunk)]
-    warm = min(WARM_STEPS, iterations)
-    return [("knapsack", warm, chunk), ("timed", iterations - warm, max(1, chunk // TIMED_CHUNK))]
+    return [("knapsack", WARM_STEPS, chunk), ("timed", iterations, max(1, chunk // TIMED_CHUNK))]
 
 
 def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int, cuts: int):

@@ -273,15 +273,15 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost
     for each edge u -> v on the path (default none). best[v, c]: the best path ending at v using
     at most c labels. `ordered=False` (static) is for an orbit whose every earlier window may
     precede v at no cost (an unsequenced orbit: follows = strictly upper triangle, cost 0): the
-    same values from a running max over the earlier rows, [C] work per window instead of [W, C]."""
+    same values from a running max over the earlier rows (`_knapsack`), [C] work per window
+    instead of [W, C]."""
+    if not ordered:
+        return _knapsack(prize, units, labels)
     w, cap = prize.shape[0], labels + 1
     levels = jnp.arange(cap, dtype=jnp.int32)
     # Rows by the later window, so each step reads one contiguous row (v's predecessors).
     # An edge that may not be taken costs +inf (best is never +inf, so best - cost is never NaN).
-    if ordered:
-        cost_v = jnp.where(follows, 0.0 if cost is None else cost, jnp.inf).T
-    else:  # every earlier window, free: no [W, W] array at all
-        cost_v = None
+    cost_v = jnp.where(follows, 0.0 if cost is None else cost, jnp.inf).T
 
     def step(best, v):
         before = levels - units[v]  # labels left for the path before v
@@ -293,27 +293,7 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost
         came = jnp.where(fits, top[jnp.maximum(before, 0)], -jnp.inf)
         return best.at[v].set(jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)), None
 
-    def knapsack_step(carry, v):
-        # top[c]: the best path ending before v with at most c labels, ending at window top_at[c];
-        # pred[v, c]: the window before v on best[v, c]'s path (-1: v starts it). The [C] pointers
-        # make the read-back a pointer chase; the [W] search per window it replaces was most of an
-        # ONERA-1000 step (680 windows per orbit).
-        best, pred, top, top_at = carry
-        before = levels - units[v]
-        fits = before >= 0
-        at = jnp.maximum(before, 0)
-        came = jnp.where(fits, top[at], -jnp.inf)
-        value = jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)
-        pred = pred.at[v].set(jnp.where(fits & (came > 0.0), top_at[at], jnp.int32(-1)))
-        better = value > top
-        return (best.at[v].set(value), pred, jnp.where(better, value, top), jnp.where(better, v, top_at)), None
-
-    empty = jnp.full((w, cap), -jnp.inf, prize.dtype)
-    if ordered:
-        best, _ = jax.lax.scan(step, empty, jnp.arange(w, dtype=jnp.int32))
-    else:
-        start = (empty, jnp.full((w, cap), -1, jnp.int32), jnp.full(cap, -jnp.inf, prize.dtype), jnp.full(cap, -1, jnp.int32))
-        (best, pred, _, _), _ = jax.lax.scan(knapsack_step, start, jnp.arange(w, dtype=jnp.int32))
+    best, _ = jax.lax.scan(step, jnp.full((w, cap), -jnp.inf, prize.dtype), jnp.arange(w, dtype=jnp.int32))
     end = jnp.argmax(best[:, -1]).astype(jnp.int32)  # at most every label: the last column
     value = jnp.maximum(best[end, -1], 0.0)
 
@@ -322,18 +302,50 @@ def longest_path(prize: chex.Array, units: chex.Array, follows: chex.Array, cost
         # was worth anything (a path whose best before v is <= 0 starts at v)
         node, level, chosen, before = carry
         left = level - units[node]
-        if ordered:
-            came = best[:, jnp.maximum(left, 0)] - cost_v[node]
-            u = jnp.argmax(came).astype(jnp.int32)
-            u = jnp.where(came[u] > 0.0, u, jnp.int32(-1))
-        else:
-            u = pred[node, level]
+        came = best[:, jnp.maximum(left, 0)] - cost_v[node]
+        u = jnp.argmax(came).astype(jnp.int32)
+        u = jnp.where(came[u] > 0.0, u, jnp.int32(-1))
         return u, left, chosen.at[node].set(True), before.at[node].set(u)
 
     first = (jnp.where(best[end, -1] > 0.0, end, jnp.int32(-1)), jnp.int32(cap - 1), jnp.zeros(w, bool),
              jnp.full(w, -1, jnp.int32))
     _, _, chosen, before = jax.lax.while_loop(lambda c: c[0] >= 0, back, first)
     return value, chosen, before
+
+
+def _knapsack(prize: chex.Array, units: chex.Array, labels: int) -> tuple[chex.Array, chex.Array, chex.Array]:
+    """`longest_path(ordered=False)`: the best set of windows within `labels` memory labels, as a
+    path in window order. The scan carries only top[c], the best path ending so far with at most
+    c labels, and the window it ends at (the first of equals, as argmax); each window's
+    predecessor per label count comes out as the scan's [W, C] output, so the read-back is a
+    pointer chase. No [W, C] table of values is kept: writing its row per window was half of an
+    ONERA-1000 dual step (680 windows per orbit; 38 -> 18 ms for the knapsack of its 107 orbits)."""
+    w, cap = prize.shape[0], labels + 1
+    levels = jnp.arange(cap, dtype=jnp.int32)
+
+    def step(carry, v):
+        top, top_at = carry
+        before = levels - units[v]  # labels left for the path before v
+        fits = before >= 0
+        at = jnp.maximum(before, 0)
+        came = jnp.where(fits, top[at], -jnp.inf)
+        value = jnp.where(fits, prize[v] + jnp.maximum(came, 0.0), -jnp.inf)
+        pred = jnp.where(fits & (came > 0.0), top_at[at], jnp.int32(-1))  # (a path worth <= 0 before v: v starts it)
+        better = value > top
+        return (jnp.where(better, value, top), jnp.where(better, v, top_at)), pred
+
+    start = (jnp.full(cap, -jnp.inf, prize.dtype), jnp.full(cap, -1, jnp.int32))
+    (top, top_at), pred = jax.lax.scan(step, start, jnp.arange(w, dtype=jnp.int32))
+
+    def back(carry):
+        node, level, chosen, before = carry
+        u = pred[node, level]
+        return u, level - units[node], chosen.at[node].set(True), before.at[node].set(u)
+
+    first = (jnp.where(top[-1] > 0.0, top_at[-1], jnp.int32(-1)), jnp.int32(cap - 1), jnp.zeros(w, bool),
+             jnp.full(w, -1, jnp.int32))
+    _, _, chosen, before = jax.lax.while_loop(lambda c: c[0] >= 0, back, first)
+    return jnp.maximum(top[-1], 0.0), chosen, before
 
 
 def _exact_task(w, lam, log_miss, slots, subsets):

@@ -4,6 +4,7 @@
 (`--repo DIR`, e.g. a git worktree) beside this one, in the same run.
 
     .venv/bin/python scripts/bench_bound_step.py --sets 9-60 --generated 21-120 15-300 --repeats 5
+    .venv/bin/python scripts/bench_bound_step.py --sets --generated --files onera-500.json --repo ../old
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import sys, time, statistics
 sys.path.insert(0, {str(repo)!r})
 from jaxsat.instance import load_instance
 from jaxsat.bound import lagrangian_bounds
-insts = [load_instance(f) for f in {[str(f) for f in files]!r}]
+insts = [load_instance(f) for f in {[str(f.resolve()) for f in files]!r}]
 def run(n):
     t = time.perf_counter(); lagrangian_bounds(insts, iterations=n, chunk=10); return time.perf_counter() - t
 run(10); run(110)
@@ -49,12 +50,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sets", nargs="*", default=["9-60"], help="folders of data/sets")
     ap.add_argument("--generated", nargs="*", default=["21-120", "15-300"], help="set shapes to generate (3, seed 0)")
+    ap.add_argument("--files", nargs="*", type=Path, default=[],
+                    help="instance files timed one per batch (e.g. ONERA imports: jaxsat import-eosp)")
     ap.add_argument("--repo", type=Path, help="another checkout to time beside this one (the baseline)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--work", type=Path, default=ROOT / "results" / "bound-step")
     a = ap.parse_args()
-    for name in [*a.sets, *a.generated]:
-        files = files_of(name, a.work)
+    batches = [(name, files_of(name, a.work)) for name in [*a.sets, *a.generated]] + [(f.stem, [f]) for f in a.files]
+    for name, files in batches:
         row = {"set": name, "instances": len(files), "ms_per_step": time_steps(ROOT, files, a.repeats)}
         if a.repo:
             row["baseline_ms_per_step"] = time_steps(a.repo.resolve(), files, a.repeats)

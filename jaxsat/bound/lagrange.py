@@ -318,8 +318,9 @@ def _knapsack(prize: chex.Array, units: chex.Array, labels: int) -> tuple[chex.A
     path in window order. The scan carries only top[c], the best path ending so far with at most
     c labels, and the window it ends at (the first of equals, as argmax); each window's
     predecessor per label count comes out as the scan's [W, C] output, so the read-back is a
-    pointer chase. No [W, C] table of values is kept: writing its row per window was half of an
-    ONERA-1000 dual step (680 windows per orbit; 38 -> 18 ms for the knapsack of its 107 orbits)."""
+    pointer chase. No [W, C] table of values is kept: writing its row per window was half the
+    knapsack's time on ONERA-1000 (680 windows per orbit; 38 -> 18 ms for its 107 orbits, the
+    dual step 34.8 -> 26.5 ms)."""
     w, cap = prize.shape[0], labels + 1
     levels = jnp.arange(cap, dtype=jnp.int32)
 

@@ -61,7 +61,7 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     # the limit buys steps (on 21-120 the compile alone took 1.4 s of a 3 s share). Not beside
     # the greedy warm start: its tracing holds the interpreter that greedy's Python loop needs
     # (15-300 at 2 s per instance: greedy cut at its deadline on all 3 instances, 1273 of 1523).
-    compiling = (compile_in_background(instances, settings.bound_iterations, BOUND_CHUNK[True])
+    compiling = (compile_in_background(instances, settings.bound_iterations, BOUND_CHUNK[True], share=reserve)
                  if reserve is not None and settings.gap_limit is None else None)
     if settings.gap_limit is None:
         results = _search(instances, settings, search_limit, progress, warm, shape=shape, hints=hints)

@@ -115,7 +115,7 @@ def test_timed_term_bounds_agile_instances_tighter_than_the_knapsack(tiny_pairs,
     assert len(batch) >= 40 and lagrange._batch(batch)[2] == "timed"
     timed = np.array([r.bound for r in lagrangian_bounds(batch, iterations=150)])
     assert np.all(timed >= opt - 1e-9), np.flatnonzero(timed < opt - 1e-9)
-    monkeypatch.setattr(lagrange, "grid_step", lambda _: None)
+    monkeypatch.setattr(lagrange, "grid_step", lambda *_: None)
     assert lagrange._batch(batch)[2] == "knapsack"
     knapsack = np.array([r.bound for r in lagrangian_bounds(batch, iterations=150)])
     live = opt > 0
@@ -160,6 +160,29 @@ def test_a_time_limited_bound_starts_no_chunk_its_share_cannot_hold(tiny_pairs):
     cheap = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:5], {"timed": 0.0}))
     assert all(r.orbit_term == "timed" and r.iterations == lagrange.WARM_STEPS + 120 for r in cheap)  # the warm-up on top
     assert all(c.bound <= s.bound + 1e-9 for c, s in zip(cheap, slow))
+
+
+def test_a_short_share_takes_the_next_coarser_grid(tiny_pairs, monkeypatch):
+    """Under a time limit the timed term's grid comes from the bound's share: the finest within
+    GRID_WORK where it buys SHARE_STEPS timed steps (and without a share), else the next coarser
+    grid within GRID_WORK; the batch the background compile builds for that share has it."""
+    from jaxsat.bound import lagrange
+
+    insts, _ = tiny_pairs
+    batch = [insts[r] for r in range(0, len(insts), 2) if not lagrange.any_sequenced([insts[r]])][:6]
+    finest = lagrange.grid_step(batch)
+    assert finest is not None and lagrange.grid_step(batch, share=1e9) == finest
+    coarser = [s for s in lagrange.GRID_STEPS if s > finest[0] and (plan := lagrange._grid_plan(batch, s)) is not None
+               and plan[1] <= lagrange.GRID_WORK]
+    assert coarser  # (else this test compares the finest grid with itself)
+    monkeypatch.setattr(lagrange, "TIMED_CELL_SECONDS", 1.0)  # a timed step costs more than any share here
+    short = lagrange.grid_step(batch, share=5.0)
+    assert short == (coarser[0], lagrange._grid_plan(batch, coarser[0])[0])
+    assert lagrange.grid_step(batch) == finest  # no share: the finest, whatever a step costs
+    prepared = lagrange.compile_in_background(batch, iterations=20, chunk=10, share=5.0)()
+    assert prepared is not None and prepared[4] == coarser[0]
+    results = lagrange.lagrangian_bounds(batch, iterations=20, chunk=10, time_limit=5.0, prepared=prepared)
+    assert all(r.grid_step == coarser[0] and r.orbit_term == "timed" for r in results)
 
 
 def test_bound_grid_step_flag(tiny_pairs, tmp_path, capsys):

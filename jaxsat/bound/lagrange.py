@@ -513,10 +513,24 @@ def fixed_grid(instances: Sequence[Instance], step: float) -> tuple[float, int]:
     return step, block
 
 
-def grid_step(instances: Sequence[Instance]) -> tuple[float, int] | None:
+# Under a time limit the grid is chosen from the bound's share: a finer grid gives away less per
+# transition but costs more per timed step, and while the share buys fewer than SHARE_STEPS timed
+# steps on the finest grid the next coarser one bounds lower. From the 10 s schedules of 15-300
+# (docs/RESULTS.md, "The grid step against the share"), 2 s against 4 s grid: in a 6 s share
+# 4.65 against 3.97 %, 12 s 4.06 / 3.79, 30 s 3.13 / 2.83, 3 s 4.96 / 5.04, 300 untimed steps
+# 2.10 / 2.64 %. A timed step's seconds are estimated as TIMED_CELL_SECONDS per sweep cell
+# (grid_work) of the batch, measured on 2 cores (15-300: 0.30 s for 3 x 5.1M cells).
+SHARE_STEPS = 100
+TIMED_CELL_SECONDS = 2e-8
+
+
+def grid_step(instances: Sequence[Instance], share: float | None = None) -> tuple[float, int] | None:
     """(step, block) of the finest of GRID_STEPS whose time grids stay within GRID_WORK on every
     instance, swept in blocks of the batch's smallest gap; None where some observation plus setup
-    is shorter than a step or every grid is too large."""
+    is shorter than a step or every grid is too large. `share`: the bound's seconds under a time
+    limit; where the finest grid's timed steps (estimated) would not fit SHARE_STEPS in the part
+    the warm-up leaves, the next coarser grid within GRID_WORK, if there is one."""
+    fits: list[tuple[float, int, float]] = []
     for step in GRID_STEPS:
         # A cheap look first (ONERA's 190 s windows): a window's states times half the windows
         # open beside it, the near steps it surely has, is already past the work; no O(W^2) look.
@@ -524,20 +538,28 @@ def grid_step(instances: Sequence[Instance]) -> tuple[float, int] | None:
             continue
         plan = _grid_plan(instances, step)
         if plan is None:
-            return None  # a gap < 1 here is < 1 on every coarser grid too
+            break  # a gap < 1 here is < 1 on every coarser grid too
         if plan[1] <= GRID_WORK:
-            return step, plan[0]
-    return None
+            fits.append((step, plan[0], plan[1]))
+            if share is None or len(fits) == 2:
+                break
+    if not fits:
+        return None
+    step, block, work = fits[0]
+    seconds = TIMED_CELL_SECONDS * work * len(instances)  # (work: the largest instance's)
+    if share is not None and len(fits) > 1 and (1.0 - WARM_SHARE) * share < SHARE_STEPS * seconds:
+        step, block, _ = fits[1]
+    return step, block
 
 
-def _batch(instances: Sequence[Instance], step: float | None = None):
+def _batch(instances: Sequence[Instance], step: float | None = None, share: float | None = None):
     """(shape, [K] batched DualProblem, kernel, labels, grid step or None) of one padded batch; `kernel`: the orbit
     term (dual_value): "ordered" where some orbit keeps its order, else "timed" where the agile
-    orbits fit a time grid (grid_step; `step`: this grid step instead, fixed_grid), else
-    "knapsack"; `labels`: memory labels (memory_labels)."""
+    orbits fit a time grid (grid_step, from the bound's `share` of a time limit if given; `step`:
+    this grid step instead, fixed_grid), else "knapsack"; `labels`: memory labels (memory_labels)."""
     shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
     ordered = any_sequenced(instances)
-    grid = None if ordered else grid_step(instances) if step is None else fixed_grid(instances, step)
+    grid = None if ordered else grid_step(instances, share) if step is None else fixed_grid(instances, step)
     kernel = "ordered" if ordered else "timed" if grid is not None else "knapsack"
     labels = memory_labels(shape, ordered)
     grids: list[list[OrbitGrid] | None] = [None] * len(instances)
@@ -603,7 +625,7 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
     an agile batch's timed term (default: the finest within GRID_WORK)."""
     with jax.enable_x64(True):
         t0 = time.perf_counter()
-        shape, batch, kernel, labels, step, *measured = prepared or _batch(instances, grid_step)
+        shape, batch, kernel, labels, step, *measured = prepared or _batch(instances, grid_step, time_limit)
         # seconds per dual step by orbit term: the warm-up's (compile_in_background), then each chunk's own
         costs = dict(measured[0]) if measured else {}
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
@@ -633,8 +655,10 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
             for r, inst in enumerate(instances)]
 
 
-def compile_in_background(instances: Sequence[Instance], iterations: int, chunk: int) -> Callable[[], tuple | None]:
-    """Builds the batch of `lagrangian_bounds(instances, iterations=..., chunk=..., time_limit=...)` and compiles
+def compile_in_background(instances: Sequence[Instance], iterations: int, chunk: int,
+                          share: float | None = None) -> Callable[[], tuple | None]:
+    """Builds the batch of `lagrangian_bounds(instances, iterations=..., chunk=..., time_limit=share)` (an agile
+    batch's grid chosen from the share, grid_step) and compiles
     its dual step (one chunk run at neutral prices) in a thread, so that a bound run later
     in this process spends its time on steps: the solve pipeline starts it before the search,
     whose cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Returns a
@@ -647,7 +671,7 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
     def warm() -> None:
         try:
             with jax.enable_x64(True):
-                prepared = _batch(instances)
+                prepared = _batch(instances, share=share)
                 shape, batch, kernel, labels, _ = prepared
                 state = _start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
                                      batch.busy_capacity.shape[-1])

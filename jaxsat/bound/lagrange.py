@@ -530,7 +530,7 @@ def grid_step(instances: Sequence[Instance], share: float | None = None) -> tupl
     is shorter than a step or every grid is too large. `share`: the bound's seconds under a time
     limit; where the finest grid's timed steps (estimated) would not fit SHARE_STEPS in the part
     the warm-up leaves, the next coarser grid within GRID_WORK, if there is one."""
-    fits: list[tuple[float, int, float]] = []
+    finest = None
     for step in GRID_STEPS:
         # A cheap look first (ONERA's 190 s windows): a window's states times half the windows
         # open beside it, the near steps it surely has, is already past the work; no O(W^2) look.
@@ -539,17 +539,15 @@ def grid_step(instances: Sequence[Instance], share: float | None = None) -> tupl
         plan = _grid_plan(instances, step)
         if plan is None:
             break  # a gap < 1 here is < 1 on every coarser grid too
-        if plan[1] <= GRID_WORK:
-            fits.append((step, plan[0], plan[1]))
-            if share is None or len(fits) == 2:
-                break
-    if not fits:
-        return None
-    step, block, work = fits[0]
-    seconds = TIMED_CELL_SECONDS * work * len(instances)  # (work: the largest instance's)
-    if share is not None and len(fits) > 1 and (1.0 - WARM_SHARE) * share < SHARE_STEPS * seconds:
-        step, block, _ = fits[1]
-    return step, block
+        if plan[1] > GRID_WORK:
+            continue
+        if finest is not None:  # the finest buys too few timed steps: this next coarser grid
+            return step, plan[0]
+        finest = step, plan[0]
+        seconds = TIMED_CELL_SECONDS * plan[1] * len(instances)  # (plan[1]: the largest instance's work)
+        if share is None or (1.0 - WARM_SHARE) * share >= SHARE_STEPS * seconds:
+            return finest  # (no look at coarser grids: their O(W^2) plans are not needed)
+    return finest
 
 
 def _batch(instances: Sequence[Instance], step: float | None = None, share: float | None = None):

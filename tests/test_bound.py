@@ -162,27 +162,41 @@ def test_a_time_limited_bound_starts_no_chunk_its_share_cannot_hold(tiny_pairs):
     assert all(c.bound <= s.bound + 1e-9 for c, s in zip(cheap, slow))
 
 
-def test_a_short_share_takes_the_next_coarser_grid(tiny_pairs, monkeypatch):
+def test_a_short_share_takes_a_coarser_grid(tiny_pairs, monkeypatch):
     """Under a time limit the timed term's grid comes from the bound's share: the finest within
-    GRID_WORK where it buys SHARE_STEPS timed steps (and without a share), else the next coarser
-    grid within GRID_WORK; the batch the background compile builds for that share has it."""
+    GRID_WORK where it buys SHARE_STEPS timed steps (and without a share), else the first coarser
+    grid that buys them, else the coarsest within GRID_WORK; the batch the background compile
+    builds for that share has it."""
     from jaxsat.bound import lagrange
 
     insts, _ = tiny_pairs
     batch = [insts[r] for r in range(0, len(insts), 2) if not lagrange.any_sequenced([insts[r]])][:6]
     finest = lagrange.grid_step(batch)
     assert finest is not None and lagrange.grid_step(batch, share=1e9) == finest
-    coarser = [s for s in lagrange.GRID_STEPS if s > finest[0] and (plan := lagrange._grid_plan(batch, s)) is not None
+    coarser = [(s, plan) for s in lagrange.GRID_STEPS if s > finest[0] and (plan := lagrange._grid_plan(batch, s)) is not None
                and plan[1] <= lagrange.GRID_WORK]
-    assert coarser  # (else this test compares the finest grid with itself)
+    assert len(coarser) >= 2  # (else this test compares the finest grid with itself)
+    work = lagrange._grid_plan(batch, finest[0])[1]
+    assert work > coarser[0][1][1] > coarser[1][1][1]
+    # a step's cost where the finest grid buys too few steps in the half of a 5 s share a long
+    # warm-up leaves and the next coarser enough
+    monkeypatch.setattr(lagrange, "KNAPSACK_CELL_SECONDS", 1.0)
+    steps = (1.0 - lagrange.WARM_SHARE) * 5.0 / lagrange.SHARE_STEPS / len(batch)
+    monkeypatch.setattr(lagrange, "TIMED_CELL_SECONDS", steps / np.sqrt(work * coarser[0][1][1]))
+    assert lagrange.grid_step(batch, share=5.0) == (coarser[0][0], coarser[0][1][0])
+    # a quick warm-up leaves the timed steps the share: there the finest buys them
+    monkeypatch.setattr(lagrange, "TIMED_CELL_SECONDS", steps / work * 1.2)
+    assert lagrange.grid_step(batch, share=5.0) == (coarser[0][0], coarser[0][1][0])
+    monkeypatch.setattr(lagrange, "KNAPSACK_CELL_SECONDS", 0.0)
+    assert lagrange.grid_step(batch, share=5.0) == finest
     monkeypatch.setattr(lagrange, "TIMED_CELL_SECONDS", 1.0)  # a timed step costs more than any share here
     short = lagrange.grid_step(batch, share=5.0)
-    assert short == (coarser[0], lagrange._grid_plan(batch, coarser[0])[0])
+    assert short == (coarser[-1][0], coarser[-1][1][0])
     assert lagrange.grid_step(batch) == finest  # no share: the finest, whatever a step costs
     prepared = lagrange.compile_in_background(batch, iterations=20, chunk=10, share=5.0)()
-    assert prepared is not None and prepared[4] == coarser[0]
+    assert prepared is not None and prepared[4] == coarser[-1][0]
     results = lagrange.lagrangian_bounds(batch, iterations=20, chunk=10, time_limit=5.0, prepared=prepared)
-    assert all(r.grid_step == coarser[0] and r.orbit_term == "timed" for r in results)
+    assert all(r.grid_step == coarser[-1][0] and r.orbit_term == "timed" for r in results)
 
 
 def test_bound_grid_step_flag(tiny_pairs, tmp_path, capsys):

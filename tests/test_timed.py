@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from jaxsat.bound.lagrange import window_order
-from jaxsat.bound.timed import min_gap, orbit_grid, pad_grids, timed_path
+from jaxsat.bound.timed import min_gap, orbit_gaps, orbit_grid, pad_grids, timed_path
 from jaxsat.numerics import TIME_TOL
 
 from reference import random_tiny_instance
@@ -29,11 +29,12 @@ def _orbits(count: int, seed: int):
     return out[:count]
 
 
-def _plain_dp(o, order, prize, nu) -> float:
+def _plain_dp(o, order, prize, nu, far) -> float:
     """The relaxation by its definition: a path of states (window, grid point g = ceil(s / step));
     a step u -> v is near (g_v - g_u >= gap_uv, costs nu * slew_uv, and the window before u is not
-    v) or far (g_v - g_u >= far_v = max_u gap_uv, costs nu * min_u slew_uv); never the same window
-    twice in a row. f[state][window before] by plain loops over earlier states."""
+    v) or far (g_v - g_u >= far_v, costs nu * min_u slew_uv; far_v = max_u gap_uv, or less where
+    the near predecessors are capped: `far`, checked by the caller); never the same window twice
+    in a row. f[state][window before] by plain loops over earlier states."""
     w = len(order)
     start = o.start[order] - o.origin
     latest = o.latest_start[order] - o.origin
@@ -43,7 +44,6 @@ def _plain_dp(o, order, prize, nu) -> float:
     gap = np.floor((need - 2 * TIME_TOL) / STEP).astype(int)
     slew = o.slew_energy[np.ix_(order, order)]
     off = ~np.eye(w, dtype=bool)
-    far = np.where(off, gap, 0).max(axis=0)
     low = np.where(off, slew, np.inf).min(axis=0)
     states = sorted((g, v) for v in range(w) for g in range(first[v], last[v] + 1))
     f: dict = {}
@@ -84,41 +84,50 @@ def _best_sequence(o, order, prize, nu) -> float:
     return best
 
 
-@pytest.fixture(scope="module")
-def cases():
-    """(orbit, order, [W] prizes, nu, the kernel's (value, visits, slew)) for 40 tiny orbits, all in
-    one vmapped call (one padded grid per orbit, each with its own block)."""
+@pytest.fixture(scope="module", params=[None, 1], ids=["near-cap-default", "near-cap-1"])
+def cases(request):
+    """(orbit, order, [W] prizes, nu, the kernel's (value, visits, slew), far_v per window) for 40
+    tiny orbits, all in one vmapped call (one padded grid per orbit, each with its own block); with
+    the default cap (which these orbits never reach: far_v = max_u gap_uv) and with at most one near
+    predecessor per window (the rest through the far summary, at lower far_v)."""
     rng = np.random.default_rng(7)
     orbits = _orbits(40, 3)
     w_pad = 8
     out = []
-    grids, prizes, nus = [], [], []
+    grids, prizes, nus, fars, lowered = [], [], [], [], 0
     for o, order in orbits:
         block = min_gap(o, order, STEP)
-        grids.append(orbit_grid(o, order, STEP, w_pad, 1))  # block 1 here: one shape for the batch
+        _, _, gap, near, far = orbit_gaps(o, order, STEP, request.param)
+        max_gap = np.where(np.eye(len(order), dtype=bool), 0, gap).max(axis=0)
+        assert np.all(far <= max_gap) and (request.param is not None or np.all(far == max_gap))
+        assert request.param is None or np.all(near.sum(axis=0) <= request.param)
+        lowered += int(np.sum(far < max_gap))
+        fars.append(far)
+        grids.append(orbit_grid(o, order, STEP, w_pad, 1, request.param))  # block 1 here: one shape for the batch
         prize = np.full(w_pad, -np.inf)
         prize[: len(order)] = rng.uniform(-2, 6, len(order))
         prizes.append(prize)
         nus.append(rng.uniform(0, 1))
         assert block >= 1
+    assert (request.param is None) == (lowered == 0)  # a cap of 1 lowers some far_v here
     grid = pad_grids(grids)
     with jax.enable_x64(True):
         value, visits, slew = jax.jit(jax.vmap(timed_path))(jnp.asarray(np.stack(prizes)), jax.tree.map(jnp.asarray, grid),
                                                             jnp.asarray(nus))
         value, visits, slew = np.asarray(value), np.asarray(visits), np.asarray(slew)
     for r, (o, order) in enumerate(orbits):
-        out.append((o, order, prizes[r][: len(order)], nus[r], (value[r], visits[r][: len(order)], slew[r])))
+        out.append((o, order, prizes[r][: len(order)], nus[r], (value[r], visits[r][: len(order)], slew[r]), fars[r]))
     return out
 
 
 def test_timed_path_equals_the_plain_dp(cases):
-    for o, order, prize, nu, (value, _, _) in cases:
-        assert value == pytest.approx(_plain_dp(o, order, prize, nu), abs=1e-9)
+    for o, order, prize, nu, (value, _, _), far in cases:
+        assert value == pytest.approx(_plain_dp(o, order, prize, nu, far), abs=1e-9)
 
 
 def test_timed_path_is_never_below_a_feasible_sequence(cases):
     tighter = 0
-    for o, order, prize, nu, (value, _, _) in cases:
+    for o, order, prize, nu, (value, _, _), _ in cases:
         best = _best_sequence(o, order, prize, nu)
         assert value >= best - 1e-9
         tighter += value <= best + 1e-9
@@ -126,9 +135,28 @@ def test_timed_path_is_never_below_a_feasible_sequence(cases):
 
 
 def test_read_back_path_is_worth_the_value(cases):
-    for _, _, prize, nu, (value, visits, slew) in cases:
+    for _, _, prize, nu, (value, visits, slew), _ in cases:
         assert float(np.dot(visits, prize) - nu * slew) == pytest.approx(value, abs=1e-9)
         assert np.all(visits >= 0) and np.all(visits == np.round(visits))
+
+
+@pytest.mark.parametrize("cap", [None, 1])
+def test_every_step_a_window_may_take_stays_allowed_under_the_cap(cap):
+    """What keeps the relaxation valid with capped near lists: for every pair u -> v that is not
+    near, each pair of their states a feasible step may join (g_v - g_u >= gap_uv) is also a far
+    step (g_v - g_u >= far_v); and the cap holds."""
+    lowered = 0
+    for o, order in _orbits(60, 13):
+        first, last, gap, near, far = orbit_gaps(o, order, STEP, cap)
+        w = len(order)
+        assert cap is None or np.all(near.sum(axis=0) <= cap)
+        for u, v in itertools.permutations(range(w), 2):
+            if near[u, v]:
+                continue
+            diffs = np.arange(first[v], last[v] + 1)[:, None] - np.arange(first[u], last[u] + 1)[None, :]
+            assert not np.any((diffs >= gap[u, v]) & (diffs < far[v])), (u, v)
+        lowered += int(np.sum(far < np.where(np.eye(w, dtype=bool), 0, gap).max(axis=0)))
+    assert (cap is None) == (lowered == 0)
 
 
 def test_blocks_give_the_same_values():

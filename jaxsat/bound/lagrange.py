@@ -52,6 +52,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import NamedTuple
 
 import chex
 import jax
@@ -119,6 +120,24 @@ TIMED_ROOM = 2
 # steps 5.38 / 4.30 % -> 4.43 / 3.96 % (0.7: 4.67 / 3.90; 0.85: 4.70 / 3.84). The other terms keep
 # plain steps (21-120, 300 steps: 0.68 % either way).
 MOMENTUM = {"timed": 0.5}
+# After the warm-up the timed steps start from a half step and halve it after fewer stalled steps
+# the fewer of them the share buys: the knapsack's prices are near the timed term's optimum, a full
+# step from them rose the bound (15-300, from the 10 s schedules after 200 knapsack steps: 4.92 % ->
+# 7.7 % after one step) and then gave nothing until the first halving, 10 steps on, and a 10 s
+# solve's share buys 5-15 timed steps. Mean gap after 5 / 10 / 15 / 30 / 60 timed steps, 4 s grid:
+# (theta 1, patience 10) 4.92 / 4.92 / 4.01 / 3.89 / 3.67 %; (0.5, 3) 4.68 / 4.18 / 4.02 / 3.76 /
+# 3.23; after 50 / 100 / 200: (0.5, 3) 3.38 / 3.19 / 3.19 (it stalls), (0.5, 5) 3.68 / 2.91 / 2.87,
+# (0.5, 10) 3.82 / 3.32 / 2.75, (1, 10) 3.75 / 3.00 / 2.77. So patience = the steps the share buys
+# / TIMED_HALVING, within [MIN_PATIENCE, PATIENCE]. Without a warm-up (`jaxsat bound`, 300 cold
+# timed steps) theta 1 and PATIENCE stay: 2.64 % against 2.75 % (patience 5) and 3.05 % (2).
+TIMED_THETA = 0.5
+TIMED_HALVING = 20
+MIN_PATIENCE = 3
+
+
+def budget_patience(steps: float) -> int:
+    """The stalled steps after which the step halves, for a phase that has about `steps` steps."""
+    return int(np.clip(steps // TIMED_HALVING, MIN_PATIENCE, PATIENCE))
 
 
 @chex.dataclass(frozen=True)
@@ -431,15 +450,15 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
     return tasks + orbits + problem.slack, g_lam, g_mu, g_nu, g_xi
 
 
-def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, stall, heading, steps: int, kernel: str,
-                   labels: int):
+def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, stall, heading, patience, steps: int,
+                   kernel: str, labels: int):
     """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta, the
     lowest bound, the steps since it last fell and the heading (the last direction, for MOMENTUM;
-    all carried from chunk to chunk, so the step halves after PATIENCE stalled steps whatever the
-    chunk size)."""
+    all carried from chunk to chunk, so the step halves after `patience` [K] stalled steps whatever
+    the chunk size)."""
     beta = MOMENTUM.get(kernel, 0.0)
 
-    def one(problem, lam, mu, nu, xi, target, theta, best, stall, heading):
+    def one(problem, lam, mu, nu, xi, target, theta, best, stall, heading, patience):
         def body(_, carry):
             lam, mu, nu, xi, theta, best, stall, heading = carry
             value, g_lam, g_mu, g_nu, g_xi = dual_value(problem, lam, mu, nu, xi, kernel, labels)
@@ -449,8 +468,8 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, 
             improved = value < best - max(MIN_GAIN, 1e-9) * jnp.maximum(1.0, jnp.abs(best))
             best = jnp.minimum(best, value)
             stall = jnp.where(improved, 0, stall + 1)
-            theta = jnp.where(stall >= PATIENCE, theta / 2, theta)
-            stall = jnp.where(stall >= PATIENCE, 0, stall)
+            theta = jnp.where(stall >= patience, theta / 2, theta)
+            stall = jnp.where(stall >= patience, 0, stall)
             # Budget prices are scaled per unit of capacity, so every coordinate is of order 1.
             m_scale = jnp.maximum(problem.memory_capacity, 1e-9)
             e_scale = jnp.maximum(problem.energy_capacity, 1e-9)
@@ -466,7 +485,7 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, 
 
         return jax.lax.fori_loop(0, steps, body, (lam, mu, nu, xi, theta, best, stall, heading))
 
-    return jax.vmap(one)(problems, lam, mu, nu, xi, target, theta, best, stall, heading)
+    return jax.vmap(one)(problems, lam, mu, nu, xi, target, theta, best, stall, heading, patience)
 
 
 # A module global looked up at call time, so a test can wrap it (chex.assert_max_traces).
@@ -514,23 +533,33 @@ def fixed_grid(instances: Sequence[Instance], step: float) -> tuple[float, int]:
 
 
 # Under a time limit the grid is chosen from the bound's share: a finer grid gives away less per
-# transition but costs more per timed step, and while the share buys fewer than SHARE_STEPS timed
-# steps on the finest grid the next coarser one bounds lower. From the 10 s schedules of 15-300
-# (docs/RESULTS.md, "The grid step against the share"), 2 s against 4 s grid: in a 6 s share
-# 4.65 against 3.97 %, 12 s 4.06 / 3.79, 30 s 3.13 / 2.83, 3 s 4.96 / 5.04, 300 untimed steps
-# 2.10 / 2.64 %. A timed step's seconds are estimated as TIMED_CELL_SECONDS per sweep cell
-# (grid_work) of the batch, measured on 2 cores (15-300: 0.30 s for 3 x 5.1M cells).
+# transition but costs more per timed step, and a grid that buys fewer than SHARE_STEPS timed steps
+# in the share bounds higher than a coarser one that buys them. From the 10 s schedules of 15-300
+# (docs/RESULTS.md, "The grid step against the share"), 2 s against 4 s grid (before NEAR_CAP): in
+# a 6 s share 4.65 against 3.97 %, 12 s 4.06 / 3.79, 30 s 3.13 / 2.83, 3 s 4.96 / 5.04, 300
+# untimed steps 2.10 / 2.64 %; with NEAR_CAP, from the 10 s schedules, 2 s against 4 s: 12 s share
+# 3.29 / 2.99 % (~45 / ~80 timed steps), 30 s 2.38 / 2.78 % (~120 / ~200). So: the finest grid
+# that buys SHARE_STEPS, else the coarsest. A timed step's seconds are estimated as
+# TIMED_CELL_SECONDS per sweep cell (grid_work) of the batch, the warm-up's as KNAPSACK_CELL_SECONDS
+# per window and label of the batch (its scan's cells), both measured on 2 cores (15-300, 3
+# instances: 1 / 2 / 4 s grids 0.41 / 0.21 / 0.12 s a step for 6.4M / 3.2M / 1.6M cells each; a
+# knapsack step 14 ms for 3 x 15 x 240 windows x 49 labels).
 SHARE_STEPS = 100
 TIMED_CELL_SECONDS = 2e-8
+KNAPSACK_CELL_SECONDS = 2.6e-8
 
 
 def grid_step(instances: Sequence[Instance], share: float | None = None) -> tuple[float, int] | None:
     """(step, block) of the finest of GRID_STEPS whose time grids stay within GRID_WORK on every
     instance, swept in blocks of the batch's smallest gap; None where some observation plus setup
     is shorter than a step or every grid is too large. `share`: the bound's seconds under a time
-    limit; where the finest grid's timed steps (estimated) would not fit SHARE_STEPS in the part
-    the warm-up leaves, the next coarser grid within GRID_WORK, if there is one."""
-    finest = None
+    limit; then the finest such grid whose timed steps (estimated) fit SHARE_STEPS in the part the
+    warm-up leaves (estimated), else the coarsest within GRID_WORK."""
+    chosen = None
+    if share is not None:  # the seconds the timed steps get: what the warm-up (at most WARM_SHARE of it) leaves
+        shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
+        warm = WARM_STEPS * KNAPSACK_CELL_SECONDS * len(instances) * shape[0] * shape[1] * (memory_labels(shape, False) + 1)
+        share -= min(WARM_SHARE * share, warm)
     for step in GRID_STEPS:
         # A cheap look first (ONERA's 190 s windows): a window's states times half the windows
         # open beside it, the near steps it surely has, is already past the work; no O(W^2) look.
@@ -541,13 +570,11 @@ def grid_step(instances: Sequence[Instance], share: float | None = None) -> tupl
             break  # a gap < 1 here is < 1 on every coarser grid too
         if plan[1] > GRID_WORK:
             continue
-        if finest is not None:  # the finest buys too few timed steps: this next coarser grid
-            return step, plan[0]
-        finest = step, plan[0]
+        chosen = step, plan[0]
         seconds = TIMED_CELL_SECONDS * plan[1] * len(instances)  # (plan[1]: the largest instance's work)
-        if share is None or (1.0 - WARM_SHARE) * share >= SHARE_STEPS * seconds:
-            return finest  # (no look at coarser grids: their O(W^2) plans are not needed)
-    return finest
+        if share is None or share >= SHARE_STEPS * seconds:
+            break  # (no look at coarser grids: their O(W^2) plans are not needed)
+    return chosen
 
 
 def _batch(instances: Sequence[Instance], step: float | None = None, share: float | None = None):
@@ -569,14 +596,27 @@ def _batch(instances: Sequence[Instance], step: float | None = None, share: floa
     return shape, jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems), kernel, labels, grid and grid[0]
 
 
-def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[tuple[str, int, int]]:
-    """[(kernel, steps, chunk)] the descent runs in order; `timed`: under a time limit, where an
-    agile batch starts with WARM_STEPS knapsack steps before its `iterations` timed ones (without
-    a limit they cost more than they save: 15-300, 300 steps, 3.30 % cold against 3.93 % after 100
-    knapsack steps)."""
+class Phase(NamedTuple):
+    """One stretch of the descent: its orbit term, steps, steps per chunk, the step scale it starts
+    from (theta) and the stalled steps after which the scale halves (None: budget_patience of the
+    steps its share buys)."""
+
+    kernel: str
+    steps: int
+    chunk: int
+    theta: float = 1.0
+    patience: int | None = PATIENCE
+
+
+def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[Phase]:
+    """The phases the descent runs in order; `timed`: under a time limit, where an agile batch
+    starts with WARM_STEPS knapsack steps before its `iterations` timed ones (without a limit they
+    cost more than they save: 15-300, 300 steps, 3.30 % cold against 3.93 % after 100 knapsack
+    steps), which start from TIMED_THETA with a patience from the steps left (budget_patience)."""
     if kernel != "timed" or not timed:
-        return [(kernel, iterations, chunk)]
-    return [("knapsack", WARM_STEPS, chunk), ("timed", iterations, max(1, chunk // TIMED_CHUNK))]
+        return [Phase(kernel, iterations, chunk)]
+    return [Phase("knapsack", WARM_STEPS, chunk),
+            Phase("timed", iterations, max(1, chunk // TIMED_CHUNK), TIMED_THETA, None)]
 
 
 def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int, cuts: int):
@@ -631,9 +671,13 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
         cuts = batch.busy_capacity.shape[-1]
         lam, mu, nu, xi, target, theta, best, stall, heading = _start_state(lam, targets, shape[0], cuts)
         done, term = 0, kernel
-        for phase, (name, total, size) in enumerate(_phases(kernel, iterations, chunk, time_limit is not None)):
+        for phase, (name, total, size, theta0, patience) in enumerate(_phases(kernel, iterations, chunk, time_limit is not None)):
             if phase:  # a new relaxation: its own step size and heading
-                theta, stall, heading = jnp.ones_like(theta), jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)
+                theta, stall, heading = jnp.full_like(theta, theta0), jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)
+            if patience is None:  # (only under a time limit) from the steps the rest of it buys
+                left = time_limit - (time.perf_counter() - t0)
+                patience = budget_patience(min(total, left / costs[name]) if costs.get(name) else total)
+            halve = jnp.full(theta.shape, patience, jnp.int32)
             ran = 0
             while ran < total:
                 steps = min(size, total - ran)
@@ -642,7 +686,8 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
                     break
                 c0 = time.perf_counter()
                 lam, mu, nu, xi, theta, best, stall, heading = jax.block_until_ready(
-                    _descend(batch, lam, mu, nu, xi, target, theta, best, stall, heading, steps=steps, kernel=name, labels=labels))
+                    _descend(batch, lam, mu, nu, xi, target, theta, best, stall, heading, halve, steps=steps, kernel=name,
+                             labels=labels))
                 if prepared is not None or ran:  # (unprepared, a phase's first chunk holds its compile)
                     costs[name] = (time.perf_counter() - c0) / steps
                 ran, done, term = ran + steps, done + steps, name
@@ -671,10 +716,10 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
             with jax.enable_x64(True):
                 prepared = _batch(instances, share=share)
                 shape, batch, kernel, labels, _ = prepared
-                state = _start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
-                                     batch.busy_capacity.shape[-1])
+                state = (*_start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
+                                       batch.busy_capacity.shape[-1]), jnp.full(len(instances), PATIENCE, jnp.int32))
                 costs = {}
-                for phase, (name, total, size) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
+                for phase, (name, total, size, _, _) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
                     for steps in sorted({min(size, total), total % size} - {0}):
                         jax.block_until_ready(_descend(batch, *state, steps=steps, kernel=name, labels=labels))
                     if phase and total:  # a later phase's cost, for the bound to know before its first chunk

@@ -18,12 +18,13 @@ the time cuts (cuts.py) are priced (mu, nu, xi) by the caller, not labelled.
 A state (v, g) takes the best of: nothing before it; a *near* predecessor u, one whose states may
 lie in (g - far_v, g - gap_uv], at the best state of u with g_u <= g - gap_uv (whose window before
 is not v), less nu * slew_uv; or any state of another window with g_u <= g - far_v,
-far_v = max_u gap_uv, which may precede v whatever its window (so one running summary over the
-grid covers every far predecessor), less nu * min_u slew_uv (no more than the true slew: still a
-relaxation). The DP sweeps the grid in blocks of B points, B <= every gap_uv, so a block's
+far_v = max_u gap_uv (or less, where it would leave more than NEAR_CAP near predecessors: the
+windows beyond then follow v sooner than they can, still a relaxation), which may precede v
+whatever its window (so one running summary over the grid covers every far predecessor), less
+nu * min_u slew_uv (no more than the true slew: still a relaxation). The DP sweeps the grid in blocks of B points, B <= every gap_uv, so a block's
 states depend on earlier blocks only and are computed at once: [A, B, K] work per block (windows
 open in it, points, near predecessors); 15-300 on a 2 s grid has 149 blocks of 3 points,
-A = 25, K = 47 per orbit. The sweep keeps values; the path is read back by recomputing each of
+A = 25, K = 24 per orbit (47 uncapped). The sweep keeps values; the path is read back by recomputing each of
 its steps with the same arithmetic.
 """
 
@@ -37,9 +38,13 @@ import numpy as np
 from ..numerics import TIME_TOL
 
 # Grid steps tried, finest first: the finest whose sweep work per instance (grid_work: the padded
-# [A, B, K] of every block, summed over orbits) stays under GRID_WORK is used; none fitting (e.g.
-# ONERA's 190 s windows), the batch keeps the unsequenced term.
-GRID_STEPS = (0.25, 0.5, 1.0, 2.0, 4.0)
+# [A, B, K] of every block, summed over orbits) stays under GRID_WORK is used (under a time limit,
+# lagrange.grid_step); none fitting (e.g. ONERA's 190 s windows), the batch keeps the unsequenced
+# term. 3 s rather than 4 s at the coarse end: on 15-300 its smallest gap is 2 points (4 s: 1), so
+# it sweeps in 150 blocks of 2 points, not 224 of 1, at 135 against 118 ms a step, and bounds lower
+# in every share measured (from 200 knapsack steps, 3 / 6 / 12 s: 4.05 / 3.56 / 2.89 % against
+# 4.13 / 3.65 / 2.99 %).
+GRID_STEPS = (0.25, 0.5, 1.0, 2.0, 3.0)
 GRID_WORK = 8e6
 # A grid step the user chooses (`jaxsat bound --grid-step`) may cost more, up to this: a finer
 # grid gives away less per transition (15-300, 150 steps: 2 s grid ~3.6 %, 0.5 s 2.98 %; 4.7x the
@@ -66,10 +71,21 @@ class OrbitGrid:
     block: np.ndarray  # [B] int32, 0..B-1 (so does its length: grid points per block)
 
 
-def orbit_gaps(o, order: np.ndarray, step: float) -> tuple[np.ndarray, ...] | None:
+# At most this many near predecessors per window: where more windows u lie within v's largest
+# gap, far_v drops to the largest gap that leaves NEAR_CAP of them, and every window u whose gap
+# is longer follows v through the far summary at g - far_v: allowed closer to v than it can be,
+# still a relaxation. The sweep's [A, B, K] cells shrink with K (15-300 on the 4 s grid, K mean 24,
+# max 48: from 200 knapsack steps, 60 timed steps 180 -> 118 ms a step at 24, the mean gap after
+# 5 / 15 / 60 steps 4.68 / 4.02 / 3.23 -> 4.74 / 4.05 / 3.27 %; 32: 147 ms, same gaps; 16: 94 ms,
+# 4.89 / 4.14 / 3.38 %).
+NEAR_CAP = 24
+
+
+def orbit_gaps(o, order: np.ndarray, step: float, cap: int | None = None) -> tuple[np.ndarray, ...] | None:
     """(first, last grid point per window, gap [u, v], near [u, v], far [v]) of an orbit (windows
-    in `order`) on a `step` grid, or None if some gap u -> v is < 1 (an observation and its setup
-    shorter than a grid step)."""
+    in `order`) on a `step` grid, at most `cap` (default NEAR_CAP) near predecessors per window, or
+    None if some gap u -> v is < 1 (an observation and its setup shorter than a grid step)."""
+    cap = NEAR_CAP if cap is None else cap
     w = len(order)
     start = o.start[order] - o.origin
     latest = o.latest_start[order] - o.origin
@@ -81,8 +97,14 @@ def orbit_gaps(o, order: np.ndarray, step: float) -> tuple[np.ndarray, ...] | No
     if w > 1 and gap[off].min() < 1:
         return None
     far = np.maximum(1, np.where(off, gap, 0).max(axis=0)) if w > 1 else np.ones(w, np.int64)
-    # u is near v when one of its states may be in (g_v - far_v, g_v - gap_uv] for one of v's g_v
-    near = (first[:, None] <= last[None, :] - gap) & (last[:, None] > first[None, :] - far[None, :]) & off
+    # u may step into v at all where first_u <= last_v - gap_uv; then it is near v at a far_v = f
+    # where one of its states may lie in (g_v - f, g_v - gap_uv] for one of v's g_v, i.e. where
+    # f > t_uv = max(gap_uv, first_v - last_u). Every other step u -> v has g_v - g_u >= f.
+    reach = (first[:, None] <= last[None, :] - gap) & off
+    t = np.where(reach, np.maximum(gap, first[None, :] - last[:, None]), np.iinfo(np.int64).max)
+    if w > cap:  # the largest far_v leaving at most `cap` near: the (cap + 1)-th smallest t_uv
+        far = np.maximum(1, np.minimum(far, np.partition(t, cap, axis=0)[cap]))
+    near = t < far[None, :]
     return first, last, gap, near, far
 
 
@@ -128,9 +150,10 @@ def overlap_work(o, step: float) -> float:
     return float(np.sum(((o.latest_start - o.start) / step + 1) * meets) / 2)
 
 
-def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int) -> OrbitGrid:
+def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int, cap: int | None = None) -> OrbitGrid:
     """The grid arrays of one orbit (windows in `order`) on a `step` grid swept in blocks of
-    `block` points (<= every gap_uv), unpadded in K, NB, A and S (pad_grids pads)."""
+    `block` points (<= every gap_uv), at most `cap` near predecessors per window (orbit_gaps),
+    unpadded in K, NB, A and S (pad_grids pads)."""
     w = len(order)
     first_all = np.zeros(w_pad + 1, np.int32)
     last_all = np.full(w_pad + 1, -1, np.int32)
@@ -143,7 +166,7 @@ def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int) -> Orb
     active = np.full((1, 1), w_pad, np.int32)
     slots = np.arange(1, dtype=np.int32)
     if w > 0:
-        first, last, gap, near, far = orbit_gaps(o, order, step)
+        first, last, gap, near, far = orbit_gaps(o, order, step, cap)
         slew = o.slew_energy[np.ix_(order, order)]
         k = max(1, int(near.sum(axis=0).max()))
         near_idx = np.full((w_pad + 1, k), w_pad, np.int32)

@@ -159,8 +159,10 @@ def test_every_step_a_window_may_take_stays_allowed_under_the_cap(cap):
     assert (cap is None) == (lowered == 0)
 
 
-def test_blocks_give_the_same_values():
-    """A sweep in blocks of the smallest gap (the batch's block) equals a sweep point by point."""
+def test_blocks_and_sub_blocks_give_the_same_values():
+    """A sweep in blocks of the smallest gap (the batch's block) equals a sweep point by point, and
+    so does one whose blocks' windows are cut into sub-blocks of one (swept one after
+    another); the read-back path of a cut sweep is worth its value."""
     rng = np.random.default_rng(11)
     orbits = _orbits(12, 5)
     w_pad = 8
@@ -172,10 +174,16 @@ def test_blocks_give_the_same_values():
     nu = rng.uniform(0, 1, len(orbits))
     values = []
     with jax.enable_x64(True):
-        for b in (1, block):
-            grid = jax.tree.map(jnp.asarray, pad_grids([orbit_grid(o, order, STEP, w_pad, b) for o, order in orbits]))
-            values.append(np.asarray(jax.jit(jax.vmap(timed_path))(jnp.asarray(prize), grid, jnp.asarray(nu))[0]))
-    np.testing.assert_allclose(values[0], values[1], rtol=0, atol=1e-12)
+        for b, per in ((1, None), (block, None), (block, 1), (1, 1)):
+            grids = [orbit_grid(o, order, STEP, w_pad, b, per=per) for o, order in orbits]
+            if per is not None:  # (else this compares a sweep with itself)
+                assert any(len(np.unique(g.sub_block)) < len(g.sub_block) for g in grids)
+            grid = jax.tree.map(jnp.asarray, pad_grids(grids))
+            value, visits, slew = (np.asarray(x) for x in jax.jit(jax.vmap(timed_path))(jnp.asarray(prize), grid, jnp.asarray(nu)))
+            values.append(value)
+            np.testing.assert_allclose(np.sum(visits * np.where(np.isfinite(prize), prize, 0.0), axis=1) - nu * slew, value, atol=1e-9)
+    for other in values[1:]:
+        np.testing.assert_allclose(values[0], other, rtol=0, atol=1e-12)
 
 
 def test_no_grid_where_a_step_is_shorter_than_the_grid():

@@ -77,6 +77,7 @@ from .timed import (
     overlap_work,
     pad_grids,
     smallest_gap,
+    sub_block_size,
     timed_path,
 )
 
@@ -540,12 +541,13 @@ def fixed_grid(instances: Sequence[Instance], step: float) -> tuple[float, int]:
 # untimed steps 2.10 / 2.64 %; with NEAR_CAP, from the 10 s schedules, 2 s against 4 s: 12 s share
 # 3.29 / 2.99 % (~45 / ~80 timed steps), 30 s 2.38 / 2.78 % (~120 / ~200). So: the finest grid
 # that buys SHARE_STEPS, else the coarsest. A timed step's seconds are estimated as
-# TIMED_CELL_SECONDS per sweep cell (grid_work) of the batch, the warm-up's as KNAPSACK_CELL_SECONDS
-# per window and label of the batch (its scan's cells), both measured on 2 cores (15-300, 3
-# instances: 1 / 2 / 4 s grids 0.41 / 0.21 / 0.12 s a step for 6.4M / 3.2M / 1.6M cells each; a
-# knapsack step 14 ms for 3 x 15 x 240 windows x 49 labels).
+# TIMED_CELL_SECONDS per sweep cell (grid_work, the cells of a sweep without sub-blocks) of the
+# batch, the warm-up's as KNAPSACK_CELL_SECONDS per window and label of the batch (its scan's
+# cells), both measured on 2 cores (15-300, 3 instances, in sub-blocks: 1 / 2 / 3 s grids 0.26 /
+# 0.15 / 0.12 s a step for 6.4M / 3.2M / 2.1M cells each; a knapsack step 14 ms for 3 x 15 x 240
+# windows x 49 labels).
 SHARE_STEPS = 100
-TIMED_CELL_SECONDS = 2e-8
+TIMED_CELL_SECONDS = 1.6e-8
 KNAPSACK_CELL_SECONDS = 2.6e-8
 
 
@@ -590,7 +592,10 @@ def _batch(instances: Sequence[Instance], step: float | None = None, share: floa
     grids: list[list[OrbitGrid] | None] = [None] * len(instances)
     pad = (1, 1, 1, 1, 1)
     if kernel == "timed":
-        grids = [[orbit_grid(o, order, grid[0], shape[1], grid[1]) for o, order in zip(i.orbits, window_order(i))] for i in instances]
+        gaps = [[orbit_gaps(o, order, grid[0]) for o, order in zip(i.orbits, window_order(i))] for i in instances]
+        per = sub_block_size([g for gg in gaps for g in gg], grid[1])
+        grids = [[orbit_grid(o, order, grid[0], shape[1], grid[1], per=per, gaps=g) for o, order, g in zip(i.orbits, window_order(i), gg)]
+                 for i, gg in zip(instances, gaps)]
         pad = tuple(max(sizes) for sizes in zip(*(grid_sizes(g) for per in grids for g in per)))
     problems = [dual_problem(i, shape, labels, pairs=ordered, grids=g, grid_pad=pad) for i, g in zip(instances, grids)]
     return shape, jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems), kernel, labels, grid and grid[0]

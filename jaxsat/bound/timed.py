@@ -24,7 +24,10 @@ whatever its window (so one running summary over the grid covers every far prede
 nu * min_u slew_uv (no more than the true slew: still a relaxation). The DP sweeps the grid in blocks of B points, B <= every gap_uv, so a block's
 states depend on earlier blocks only and are computed at once: [A, B, K] work per block (windows
 open in it, points, near predecessors); 15-300 on a 2 s grid has 149 blocks of 3 points,
-A = 25, K = 24 per orbit (47 uncapped). The sweep keeps values; the path is read back by recomputing each of
+A = 25, K = 24 per orbit (47 uncapped). A block's windows do not depend on each other either, so
+a crowded block is cut into sub-blocks of at most A windows (sub_block_size), swept one after
+another: the orbits are swept side by side, and without the cut every iteration pays for the most
+crowded block of any orbit (15-300: A at most 25, 10.5 on average). The sweep keeps values; the path is read back by recomputing each of
 its steps with the same arithmetic.
 """
 
@@ -56,7 +59,8 @@ MAX_GRID_WORK = 2e8
 class OrbitGrid:
     """One orbit's time grid (NumPy, unbatched; windows in the caller's order, W padded windows
     with row W a dummy that is never a state). S: states per window, K: near predecessors per
-    window, NB: blocks of B grid points, A: windows open in one block."""
+    window, NB: blocks of B grid points, NS: sub-blocks (a block's open windows, at most A in each:
+    a crowded block takes several, swept one after another), A: windows per sub-block."""
 
     first: np.ndarray  # [W + 1] int32, the window's first grid point (0 for padding)
     last: np.ndarray  # [W + 1] int32, its number of states - 1 (-1: not a window)
@@ -66,7 +70,10 @@ class OrbitGrid:
     near_slew: np.ndarray  # [W + 1, K] float64, slew energy u -> v
     far_gap: np.ndarray  # [W + 1] int32, far_v = max_u gap_uv
     far_slew: np.ndarray  # [W + 1] float64, min_u slew_uv
-    active: np.ndarray  # [NB, A] int32, the windows with a state in that block of B grid points (W: padding)
+    active: np.ndarray  # [NS, A] int32, windows with a state in the sub-block's block of B grid points (W: padding)
+    sub_block: np.ndarray  # [NS] int32, the block of each sub-block (non-decreasing; padding: 0)
+    end: np.ndarray  # [] int32, the orbit's last grid point (its blocks' points - 1; 0 without windows)
+    points: np.ndarray  # [NB * B] int32, 0.. (its length carries the grid's length NB * B)
     slots: np.ndarray  # [S] int32, 0..S-1 (its length carries S into a compiled function)
     block: np.ndarray  # [B] int32, 0..B-1 (so does its length: grid points per block)
 
@@ -150,10 +157,37 @@ def overlap_work(o, step: float) -> float:
     return float(np.sum(((o.latest_start - o.start) / step + 1) * meets) / 2)
 
 
-def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int, cap: int | None = None) -> OrbitGrid:
+def sub_blocks(opened: list[np.ndarray], per: int) -> list[tuple[int, np.ndarray]]:
+    """(block, windows) of each sub-block: every block's open windows cut into runs of at most
+    `per` (a block without windows still gets one: it carries the running summary forward)."""
+    return [(bl, vs[i : i + per]) for bl, vs in enumerate(opened) for i in range(0, max(1, len(vs)), per)]
+
+
+# A sweep iteration's own cost, in cells of one orbit's [A, B, K] (15-300 on the 3 s grid, 45
+# orbits: 139 ms for 150 sub-blocks of 25 x 2 x 24 cells, 116 ms for 171 of 16 x 2 x 24 ->
+# ~0.24 ms an iteration and 5.8e-4 ms a cell: ~400 cells).
+ITERATION_CELLS = 400
+
+
+def sub_block_size(gaps: list[tuple[np.ndarray, ...]], block: int) -> int:
+    """The windows per sub-block that make a batch's sweep cheapest: the most sub-blocks of any
+    orbit (the orbits are swept side by side) times a sub-block's cells plus ITERATION_CELLS.
+    `gaps`: orbit_gaps of the batch's orbits with windows."""
+    opened = [_opened(g[0], g[1], block) for g in gaps if len(g[0])]
+    if not opened:
+        return 1
+    k = max(1, max(int(g[3].sum(axis=0).max()) for g in gaps if len(g[0])))
+    widest = max(len(x) for per_orbit in opened for x in per_orbit)
+    return min(range(1, widest + 1), key=lambda per: (max(len(sub_blocks(o, per)) for o in opened)
+                                                      * (per * block * k + ITERATION_CELLS), -per))
+
+
+def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int, cap: int | None = None,
+               per: int | None = None, gaps: tuple[np.ndarray, ...] | None = None) -> OrbitGrid:
     """The grid arrays of one orbit (windows in `order`) on a `step` grid swept in blocks of
-    `block` points (<= every gap_uv), at most `cap` near predecessors per window (orbit_gaps),
-    unpadded in K, NB, A and S (pad_grids pads)."""
+    `block` points (<= every gap_uv), at most `cap` near predecessors per window (orbit_gaps;
+    `gaps`: its result, if already at hand), `per` windows per sub-block (default: a block's open
+    windows, one sub-block each), unpadded in K, NS, A, S and NB (pad_grids pads)."""
     w = len(order)
     first_all = np.zeros(w_pad + 1, np.int32)
     last_all = np.full(w_pad + 1, -1, np.int32)
@@ -163,10 +197,10 @@ def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int, cap: i
     near_shift = np.zeros((w_pad + 1, 1), np.int32)
     near_last = np.full((w_pad + 1, 1), -1, np.int32)
     near_slew = np.zeros((w_pad + 1, 1))
-    active = np.full((1, 1), w_pad, np.int32)
+    active, sub_block, end, points = np.full((1, 1), w_pad, np.int32), np.zeros(1, np.int32), 0, np.arange(block, dtype=np.int32)
     slots = np.arange(1, dtype=np.int32)
     if w > 0:
-        first, last, gap, near, far = orbit_gaps(o, order, step, cap)
+        first, last, gap, near, far = gaps if gaps is not None else orbit_gaps(o, order, step, cap)
         slew = o.slew_energy[np.ix_(order, order)]
         k = max(1, int(near.sum(axis=0).max()))
         near_idx = np.full((w_pad + 1, k), w_pad, np.int32)
@@ -184,12 +218,16 @@ def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int, cap: i
             far_gap[:w] = far
             far_slew[:w] = np.where(~np.eye(w, dtype=bool), slew, np.inf).min(axis=0)
         opened = _opened(first, last, block)
-        active = np.full((len(opened), max(1, max(len(x) for x in opened))), w_pad, np.int32)
-        for bl, vs in enumerate(opened):
-            active[bl, : len(vs)] = vs
+        rows = sub_blocks(opened, per or max(1, max(len(x) for x in opened)))
+        active = np.full((len(rows), max(1, max(len(x) for _, x in rows))), w_pad, np.int32)
+        for r, (_, vs) in enumerate(rows):
+            active[r, : len(vs)] = vs
+        sub_block = np.array([bl for bl, _ in rows], np.int32)
+        end, points = len(opened) * block - 1, np.arange(len(opened) * block, dtype=np.int32)
         slots = np.arange(int((last - first).max()) + 1, dtype=np.int32)
     return OrbitGrid(first=first_all, last=last_all, near=near_idx, near_shift=near_shift, near_last=near_last, near_slew=near_slew,
-                     far_gap=far_gap, far_slew=far_slew, active=active, slots=slots, block=np.arange(block, dtype=np.int32))
+                     far_gap=far_gap, far_slew=far_slew, active=active, sub_block=sub_block, end=np.asarray(end, np.int32),
+                     points=points, slots=slots, block=np.arange(block, dtype=np.int32))
 
 
 def empty_grid(w_pad: int) -> OrbitGrid:
@@ -197,12 +235,14 @@ def empty_grid(w_pad: int) -> OrbitGrid:
     return orbit_grid(None, np.zeros(0, int), 1.0, w_pad, 1)
 
 
-def pad_grids(grids: list[OrbitGrid], k: int = 1, nb: int = 1, a: int = 1, states: int = 1, block: int = 1) -> OrbitGrid:
-    """Stack orbit grids into [M, ...] arrays, padding K, NB, A and S (at least the given sizes)
-    with dummies. Every grid with a state has the batch's block length B; one without (empty_grid)
-    takes it too."""
+def pad_grids(grids: list[OrbitGrid], k: int = 1, ns: int = 1, a: int = 1, states: int = 1, block: int = 1,
+              length: int = 1) -> OrbitGrid:
+    """Stack orbit grids into [M, ...] arrays, padding K, NS, A, S and NB * B (at least the given
+    sizes) with dummies (a padding sub-block has no window: it changes nothing). Every grid with a
+    state has the batch's block length B; one without (empty_grid) takes it too."""
     k = max(k, max(g.near.shape[1] for g in grids))
-    nb = max(nb, max(g.active.shape[0] for g in grids))
+    ns = max(ns, max(g.active.shape[0] for g in grids))
+    length = max(length, max(g.points.shape[0] for g in grids))
     a = max(a, max(g.active.shape[1] for g in grids))
     states = max(states, max(g.slots.shape[0] for g in grids))
     block = max(block, max(g.block.shape[0] for g in grids))
@@ -221,14 +261,17 @@ def pad_grids(grids: list[OrbitGrid], k: int = 1, nb: int = 1, a: int = 1, state
         near_last=np.stack([pad(g.near_last, (dummy + 1, k), -1) for g in grids]),
         near_slew=np.stack([pad(g.near_slew, (dummy + 1, k), 0.0) for g in grids]),
         far_gap=np.stack([g.far_gap for g in grids]), far_slew=np.stack([g.far_slew for g in grids]),
-        active=np.stack([pad(g.active, (nb, a), dummy) for g in grids]),
+        active=np.stack([pad(g.active, (ns, a), dummy) for g in grids]),
+        sub_block=np.stack([pad(g.sub_block, (ns,), 0) for g in grids]), end=np.stack([g.end for g in grids]),
+        points=np.stack([np.arange(length, dtype=np.int32)] * len(grids)),
         slots=np.stack([np.arange(states, dtype=np.int32)] * len(grids)),
         block=np.stack([np.arange(block, dtype=np.int32)] * len(grids)))
 
 
-def grid_sizes(grid: OrbitGrid) -> tuple[int, int, int, int, int]:
-    """(K, NB, A, S, B) of a grid, for padding a batch to one shape."""
-    return grid.near.shape[-1], grid.active.shape[-2], grid.active.shape[-1], grid.slots.shape[-1], grid.block.shape[-1]
+def grid_sizes(grid: OrbitGrid) -> tuple[int, int, int, int, int, int]:
+    """(K, NS, A, S, B, NB * B) of a grid, for padding a batch to one shape."""
+    return (grid.near.shape[-1], grid.active.shape[-2], grid.active.shape[-1], grid.slots.shape[-1], grid.block.shape[-1],
+            grid.points.shape[-1])
 
 
 def _top2(x, y):
@@ -286,7 +329,7 @@ def timed_path(prize: chex.Array, grid: OrbitGrid, nu: chex.Array) -> tuple[chex
     s, b = grid.slots.shape[0], grid.block.shape[0]
     t = grid.block  # [B] 0..B-1
     prize = jnp.concatenate([prize, jnp.full(1, -jnp.inf, prize.dtype)])
-    length = grid.active.shape[0] * b
+    length = grid.points.shape[0]
     near_slew = nu * grid.near_slew
     far_slew = nu * grid.far_slew
     neg = jnp.asarray(-jnp.inf, prize.dtype)
@@ -312,7 +355,7 @@ def timed_path(prize: chex.Array, grid: OrbitGrid, nu: chex.Array) -> tuple[chex
         far_key = jnp.where(far_at >= 0, far_at // s, -2)
         return near, jnp.broadcast_to(u, near.shape), qc, far, far_key, far_at
 
-    def sweep(carry, blk):
+    def sweep(carry, sub):
         # Per state (u, j), the _top2 summary of u's first j + 1 states keyed by the window
         # before each on its best path (-1: it starts there): values[u, j] = (best, second,
         # best's window before, as a float: exact), states[u, j] = (the window before state j
@@ -321,7 +364,8 @@ def timed_path(prize: chex.Array, grid: OrbitGrid, nu: chex.Array) -> tuple[chex
         # A block's states depend on earlier blocks only (every gap >= the block length).
         tables, by_time = carry
         values, states = tables
-        v = grid.active[blk]  # [A]
+        v = grid.active[sub]  # [A]
+        blk = grid.sub_block[sub]
         g = blk * b + t  # [B]
         vb, gb = jnp.broadcast_to(v[:, None], (v.shape[0], b)), jnp.broadcast_to(g[None, :], (v.shape[0], b))
         j = gb - grid.first[vb]  # [A, B]
@@ -365,6 +409,8 @@ def timed_path(prize: chex.Array, grid: OrbitGrid, nu: chex.Array) -> tuple[chex
         earlier = (jnp.where(blk > 0, earlier[0], neg), jnp.where(blk > 0, earlier[1], -2), earlier[2],
                    jnp.where(blk > 0, earlier[3], neg), earlier[4])
         run = _running(earlier, point, axis=0)
+        # merged with what the block's earlier sub-blocks left there (nothing for its first)
+        run = _top2(tuple(jax.lax.dynamic_slice(x, (blk * b,), (b,)) for x in by_time), run)
         by_time = tuple(jax.lax.dynamic_update_slice(x, r, (blk * b,)) for x, r in zip(by_time, run))
         return (tables, by_time), None
 
@@ -392,7 +438,7 @@ def timed_path(prize: chex.Array, grid: OrbitGrid, nu: chex.Array) -> tuple[chex
         nxt = jnp.where(value > -jnp.inf, nxt, -1)
         return nxt, nxt_label, visits.at[v].add(1.0), slew + paid
 
-    total, end = by_time[0][-1], by_time[2][-1]
+    total, end = by_time[0][grid.end], by_time[2][grid.end]
     first = (jnp.where(total > 0.0, end, jnp.int32(-1)), jnp.int32(1), jnp.zeros(w + 1, prize.dtype), jnp.zeros((), prize.dtype))
     _, _, visits, slew = jax.lax.while_loop(lambda c: c[0] >= 0, back, first)
     return jnp.maximum(total, 0.0), visits[:w], slew

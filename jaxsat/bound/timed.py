@@ -134,7 +134,9 @@ def min_gap(o, order: np.ndarray, step: float) -> int | None:
 
 def _opened(first: np.ndarray, last: np.ndarray, block: int) -> list[np.ndarray]:
     """Per block of `block` grid points, the windows with a state in it."""
-    return [np.flatnonzero((first <= (bl + 1) * block - 1) & (last >= bl * block)) for bl in range(int(last.max()) // block + 1)]
+    starts = np.arange(int(last.max()) // block + 1)[:, None] * block
+    meets = (first[None, :] <= starts + block - 1) & (last[None, :] >= starts)  # [blocks, windows]
+    return np.split(np.nonzero(meets)[1], np.cumsum(meets.sum(axis=1))[:-1])
 
 
 def grid_work(gaps: tuple[np.ndarray, ...], block: int) -> float:

@@ -5,6 +5,7 @@
 
     .venv/bin/python scripts/bench_bound_step.py --sets 9-60 --generated 21-120 15-300 --repeats 5
     .venv/bin/python scripts/bench_bound_step.py --sets --generated --files onera-500.json --repo ../old
+    .venv/bin/python scripts/bench_bound_step.py --sets --generated 15-300 --grid-step 2 --repo ../old
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ def files_of(name: str, work: Path) -> list[Path]:
     return sorted(folder.glob("*.json"))
 
 
-def time_steps(repo: Path, files: list[Path], repeats: int) -> float:
-    """ms per step, measured in a fresh process importing jaxsat from `repo`."""
+def time_steps(repo: Path, files: list[Path], repeats: int, grid_step: float | None = None) -> float:
+    """ms per step, measured in a fresh process importing jaxsat from `repo` (`grid_step`: an agile
+    batch's timed term on that grid, as `jaxsat bound --grid-step`)."""
     code = f"""
 import sys, time, statistics
 sys.path.insert(0, {str(repo)!r})
@@ -38,7 +40,7 @@ from jaxsat.instance import load_instance
 from jaxsat.bound import lagrangian_bounds
 insts = [load_instance(f) for f in {[str(f.resolve()) for f in files]!r}]
 def run(n):
-    t = time.perf_counter(); lagrangian_bounds(insts, iterations=n, chunk=10); return time.perf_counter() - t
+    t = time.perf_counter(); lagrangian_bounds(insts, iterations=n, chunk=10, grid_step={grid_step!r}); return time.perf_counter() - t
 run(10); run(110)
 print(statistics.median(1000 * (run(110) - run(10)) / 100 for _ in range({repeats})))
 """
@@ -54,13 +56,14 @@ def main() -> None:
                     help="instance files timed one per batch (e.g. ONERA imports: jaxsat import-eosp)")
     ap.add_argument("--repo", type=Path, help="another checkout to time beside this one (the baseline)")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--grid-step", type=float, help="an agile batch's grid step in seconds (default: the finest within GRID_WORK)")
     ap.add_argument("--work", type=Path, default=ROOT / "results" / "bound-step")
     a = ap.parse_args()
     batches = [(name, files_of(name, a.work)) for name in [*a.sets, *a.generated]] + [(f.stem, [f]) for f in a.files]
     for name, files in batches:
-        row = {"set": name, "instances": len(files), "ms_per_step": time_steps(ROOT, files, a.repeats)}
+        row = {"set": name, "instances": len(files), "grid_step": a.grid_step, "ms_per_step": time_steps(ROOT, files, a.repeats, a.grid_step)}
         if a.repo:
-            row["baseline_ms_per_step"] = time_steps(a.repo.resolve(), files, a.repeats)
+            row["baseline_ms_per_step"] = time_steps(a.repo.resolve(), files, a.repeats, a.grid_step)
             row["speedup"] = row["baseline_ms_per_step"] / row["ms_per_step"]
         print(json.dumps(row), flush=True)
 

@@ -21,14 +21,16 @@ is not v), less nu * slew_uv; or any state of another window with g_u <= g - far
 far_v = max_u gap_uv (or less, where it would leave more than NEAR_CAP near predecessors: the
 windows beyond then follow v sooner than they can, still a relaxation), which may precede v
 whatever its window (so one running summary over the grid covers every far predecessor), less
-nu * min_u slew_uv (no more than the true slew: still a relaxation). The DP sweeps the grid in blocks of B points, B <= every gap_uv, so a block's
-states depend on earlier blocks only and are computed at once: [A, B, K] work per block (windows
-open in it, points, near predecessors); 15-300 on a 2 s grid has 149 blocks of 3 points,
-A = 25, K = 24 per orbit (47 uncapped). A block's windows do not depend on each other either, so
-a crowded block is cut into sub-blocks of at most A windows (sub_block_size), swept one after
-another: the orbits are swept side by side, and without the cut every iteration pays for the most
-crowded block of any orbit (15-300: A at most 25, 10.5 on average). The sweep keeps values; the path is read back by recomputing each of
-its steps with the same arithmetic.
+nu * min_u slew_uv (no more than the true slew: still a relaxation).
+
+The DP sweeps the grid in blocks of B points, B <= every gap_uv, so a block's states depend on
+earlier blocks only and are computed at once: [A, B, K] work per block (windows open in it,
+points, near predecessors); 15-300 on a 2 s grid has 149 blocks of 3 points, A = 25, K = 24 per
+orbit (47 uncapped). A block's windows do not depend on each other either, so a crowded block is
+cut into sub-blocks of at most A windows (sub_block_size), swept one after another: the orbits are
+swept side by side, and without the cut every iteration pays for the most crowded block of any
+orbit (15-300: A at most 25, 10.5 on average). The sweep keeps values; the path is read back by
+recomputing each of its steps with the same arithmetic.
 """
 
 from __future__ import annotations
@@ -44,9 +46,9 @@ from ..numerics import TIME_TOL
 # [A, B, K] of every block, summed over orbits) stays under GRID_WORK is used (under a time limit,
 # lagrange.grid_step); none fitting (e.g. ONERA's 190 s windows), the batch keeps the unsequenced
 # term. 3 s rather than 4 s at the coarse end: on 15-300 its smallest gap is 2 points (4 s: 1), so
-# it sweeps in 150 blocks of 2 points, not 224 of 1, at 135 against 118 ms a step, and bounds lower
-# in every share measured (from 200 knapsack steps, 3 / 6 / 12 s: 4.05 / 3.56 / 2.89 % against
-# 4.13 / 3.65 / 2.99 %).
+# it sweeps in 150 blocks of 2 points, not 224 of 1, at 135 against 118 ms a step (before the
+# sub-blocks), and bounds lower in every share measured (from 200 knapsack steps, 3 / 6 / 12 s:
+# 4.05 / 3.56 / 2.89 % against 4.13 / 3.65 / 2.99 %).
 GRID_STEPS = (0.25, 0.5, 1.0, 2.0, 3.0)
 GRID_WORK = 8e6
 # A grid step the user chooses (`jaxsat bound --grid-step`) may cost more, up to this: a finer
@@ -68,7 +70,7 @@ class OrbitGrid:
     near_shift: np.ndarray  # [W + 1, K] int32, gap_uv + u's first grid point: v at g may follow u's states <= g - shift
     near_last: np.ndarray  # [W + 1, K] int32, u's last state (-1: padding)
     near_slew: np.ndarray  # [W + 1, K] float64, slew energy u -> v
-    far_gap: np.ndarray  # [W + 1] int32, far_v = max_u gap_uv
+    far_gap: np.ndarray  # [W + 1] int32, far_v = max_u gap_uv, or less (NEAR_CAP)
     far_slew: np.ndarray  # [W + 1] float64, min_u slew_uv
     active: np.ndarray  # [NS, A] int32, windows with a state in the sub-block's block of B grid points (W: padding)
     sub_block: np.ndarray  # [NS] int32, the block of each sub-block (non-decreasing; padding: 0)
@@ -79,8 +81,8 @@ class OrbitGrid:
 
 
 # At most this many near predecessors per window: where more windows u lie within v's largest
-# gap, far_v drops to the largest gap that leaves NEAR_CAP of them, and every window u whose gap
-# is longer follows v through the far summary at g - far_v: allowed closer to v than it can be,
+# gap, far_v drops to the largest threshold that leaves NEAR_CAP of them (orbit_gaps), and every
+# other window follows v through the far summary at g - far_v, some closer to v than they can be:
 # still a relaxation. The sweep's [A, B, K] cells shrink with K (15-300 on the 4 s grid, K mean 24,
 # max 48: from 200 knapsack steps, 60 timed steps 180 -> 118 ms a step at 24, the mean gap after
 # 5 / 15 / 60 steps 4.68 / 4.02 / 3.23 -> 4.74 / 4.05 / 3.27 %; 32: 147 ms, same gaps; 16: 94 ms,

@@ -184,7 +184,8 @@ def test_a_short_share_takes_a_coarser_grid(tiny_pairs, monkeypatch):
     steps = (1.0 - lagrange.WARM_SHARE) * 5.0 / lagrange.SHARE_STEPS / len(batch)
     monkeypatch.setattr(lagrange, "TIMED_CELL_SECONDS", steps / np.sqrt(work * coarser[0][1][1]))
     assert lagrange.grid_step(batch, share=5.0) == (coarser[0][0], coarser[0][1][0])
-    # a quick warm-up leaves the timed steps the share: there the finest buys them
+    # the finest a little short of its steps in the half a long warm-up leaves: the next coarser;
+    # a quick warm-up leaves the timed steps the whole share, and there the finest buys them
     monkeypatch.setattr(lagrange, "TIMED_CELL_SECONDS", steps / work * 1.2)
     assert lagrange.grid_step(batch, share=5.0) == (coarser[0][0], coarser[0][1][0])
     monkeypatch.setattr(lagrange, "KNAPSACK_CELL_SECONDS", 0.0)

@@ -183,6 +183,11 @@ def dual_shape(inst: Instance) -> tuple[int, int, int, int]:
     return max(1, inst.num_orbits), _round_up(inst.max_windows), _round_up(inst.num_tasks), max(1, r)
 
 
+def batch_shape(instances: Sequence[Instance]) -> tuple[int, int, int, int]:
+    """The dual_shape every instance of a batch fits (the largest of each dimension)."""
+    return tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))  # type: ignore[return-value]
+
+
 def memory_labels(shape: tuple[int, int, int, int], ordered: bool) -> int:
     """The memory labels for a batch of this padded shape (see LABEL_WORK), a multiple of 16."""
     m, w = shape[0], shape[1]
@@ -559,7 +564,7 @@ def grid_step(instances: Sequence[Instance], share: float | None = None) -> tupl
     warm-up leaves (estimated), else the coarsest within GRID_WORK."""
     chosen = None
     if share is not None:  # the seconds the timed steps get: what the warm-up (at most WARM_SHARE of it) leaves
-        shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
+        shape = batch_shape(instances)
         warm = WARM_STEPS * KNAPSACK_CELL_SECONDS * len(instances) * shape[0] * shape[1] * (memory_labels(shape, False) + 1)
         share -= min(WARM_SHARE * share, warm)
     for step in GRID_STEPS:
@@ -584,7 +589,7 @@ def _batch(instances: Sequence[Instance], step: float | None = None, share: floa
     term (dual_value): "ordered" where some orbit keeps its order, else "timed" where the agile
     orbits fit a time grid (grid_step, from the bound's `share` of a time limit if given; `step`:
     this grid step instead, fixed_grid), else "knapsack"; `labels`: memory labels (memory_labels)."""
-    shape = tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))
+    shape = batch_shape(instances)
     ordered = any_sequenced(instances)
     grid = None if ordered else grid_step(instances, share) if step is None else fixed_grid(instances, step)
     kernel = "ordered" if ordered else "timed" if grid is not None else "knapsack"

@@ -177,13 +177,17 @@ def sub_block_size(gaps: list[tuple[np.ndarray, ...]], block: int) -> int:
     """The windows per sub-block that make a batch's sweep cheapest: the most sub-blocks of any
     orbit (the orbits are swept side by side) times a sub-block's cells plus ITERATION_CELLS.
     `gaps`: orbit_gaps of the batch's orbits with windows."""
-    opened = [_opened(g[0], g[1], block) for g in gaps if len(g[0])]
-    if not opened:
+    sizes = [np.array([len(x) for x in _opened(g[0], g[1], block)]) for g in gaps if len(g[0])]  # open windows per block
+    if not sizes:
         return 1
     k = max(1, max(int(g[3].sum(axis=0).max()) for g in gaps if len(g[0])))
-    widest = max(len(x) for per_orbit in opened for x in per_orbit)
-    return min(range(1, widest + 1), key=lambda per: (max(len(sub_blocks(o, per)) for o in opened)
-                                                      * (per * block * k + ITERATION_CELLS), -per))
+    widest = int(max(n.max() for n in sizes))
+
+    def cost(per: int) -> tuple[int, int]:
+        rows = max(int(np.maximum(1, -(-n // per)).sum()) for n in sizes)  # len(sub_blocks(...)) of the fullest orbit
+        return rows * (per * block * k + ITERATION_CELLS), -per
+
+    return min(range(1, widest + 1), key=cost)
 
 
 def orbit_grid(o, order: np.ndarray, step: float, w_pad: int, block: int, cap: int | None = None,

@@ -36,7 +36,9 @@ FLAG_RULES: dict[str, dict[str, Rule]] = {
     "solve": {"join_timeout": Rule(float, positive=True, maximum=86400), "max_memory": Rule(float, positive=True, nullable=True)},
     "generate": {"seed": SEED, "count": Rule(int, minimum=1, maximum=100_000)},
     "bench": {"c": RULES["c"], **{k: Rule(int, minimum=1, nullable=True) for k in ("instances", "batch_rollouts", "simulations", "repeats")}},
-    "bound": {"iterations": Rule(int, minimum=1), "grid_step": Rule(float, positive=True, maximum=3600, nullable=True)},
+    # memory labels: each orbit's DP holds [windows, labels] values
+    "bound": {"iterations": Rule(int, minimum=1), "grid_step": Rule(float, positive=True, maximum=3600, nullable=True),
+              "memory_labels": Rule(int, minimum=1, maximum=4096, nullable=True)},
     "replan": {"now": Rule(float), "orbit_period": Rule(float, positive=True, maximum=1e7, nullable=True)},
     # a day holds [days, forecast times, windows] float64 forecasts: 1e5 days of a small file fit
     "day": {"days": Rule(int, minimum=2, maximum=100_000), "lead_scale": Rule(float, minimum=1e-3, maximum=1e4),
@@ -194,7 +196,11 @@ def build_parser() -> argparse.ArgumentParser:
     bound.add_argument("--iterations", type=int, default=300, help="subgradient steps (default 300)")
     bound.add_argument("--grid-step", type=float, metavar="SECONDS",
                        help="agile instances: seconds per grid point of the time-indexed orbit term (finer: tighter and"
-                            " slower; default: the finest that keeps a step cheap, 2 s on 15-300)")
+                            " slower; default: the finest that keeps a step cheap, 1 s on 15-300)")
+    bound.add_argument("--memory-labels", type=int, metavar="N",
+                       help="fixed-window instances: memory labels per orbit in the DP (more: tighter and slower; default"
+                            " by the batch's size, 384 on the 9-orbit sets; a solve under a time limit takes more where"
+                            " its share pays for them)")
     bound.add_argument("--schedules", type=_path, metavar="DIR",
                        help="a solve output folder: its schedules start the prices, and their gap is printed (default: greedy's)")
 
@@ -523,7 +529,7 @@ def cmd_bound(args, status: RunStatus) -> int:
     from .results import table
 
     instances = [load_instance(f) for f in args.files]
-    print(table(bound_rows(instances, args.schedules, args.iterations, args.grid_step), COLUMNS))
+    print(table(bound_rows(instances, args.schedules, args.iterations, args.grid_step, args.memory_labels), COLUMNS))
     return 0
 
 

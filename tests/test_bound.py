@@ -298,6 +298,26 @@ def test_memory_labels_follow_the_batch_size():
             assert labels % 16 == 0 and MEMORY_UNITS <= labels <= MAX_MEMORY_UNITS
 
 
+def test_a_time_limits_share_buys_more_labels_where_it_pays_for_them():
+    """Under a time limit a sequenced batch gets more labels the longer its share (never fewer
+    than the size rule, at most MAX_SHARE_LABELS, a multiple of 16); fewer per instance in a larger
+    batch or for more steps; an unsequenced batch keeps 48 (its slack is not the rounding)."""
+    from jaxsat.bound.lagrange import MAX_MEMORY_UNITS, MAX_SHARE_LABELS, memory_labels
+
+    shape = (9, 32, 40, 8)  # 9-40's batch shape
+    floor = memory_labels(shape, True)
+    assert floor == MAX_MEMORY_UNITS
+    assert memory_labels(shape, True, 10, 2.0, 300) == floor  # 9-40 at 2 s per instance: the share buys no more
+    ten = memory_labels(shape, True, 10, 10.0, 300)  # ... at 10 s per instance
+    assert floor < ten < MAX_SHARE_LABELS and ten % 16 == 0
+    assert memory_labels(shape, True, 20, 10.0, 300) < ten  # twice the instances in the same share
+    assert memory_labels(shape, True, 10, 10.0, 600) < ten  # twice the steps
+    assert memory_labels(shape, True, 10, 600.0, 300) == MAX_SHARE_LABELS
+    assert memory_labels(shape, False, 10, 600.0, 300) == MEMORY_UNITS
+    labels = [memory_labels(shape, True, 10, share, 300) for share in np.linspace(0.1, 100.0, 60)]
+    assert labels == sorted(labels) and all(x % 16 == 0 for x in labels)
+
+
 def test_dual_problem_orders_windows_and_keeps_every_feasible_pair(hand_instance):
     d = dual_problem(hand_instance)
     follows = np.asarray(d.follows)
@@ -325,6 +345,30 @@ def test_bound_at_least_every_proven_optimum_shipped():
         if optima[inst.name]["set"] == "9-10":
             exact = solve_exact(inst, time_limit=30)
             assert exact.status == "OPTIMAL" and exact.value == pytest.approx(optima[inst.name]["value"], abs=1e-9)
+
+
+def test_memory_labels_flag_and_the_share_rule_reach_the_dp(capsys):
+    """`labels` (`jaxsat bound --memory-labels N`) sets a sequenced batch's labels, few or many,
+    and the bound stays above the proven optima; a time-limited bound takes memory_labels of its
+    share; a bad count is one error naming the flag, exit 2."""
+    import json
+
+    from jaxsat.bound import lagrange
+
+    optima = json.loads((ROOT / "data" / "optima.json").read_text())["optima"]
+    files = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[:3]
+    insts = [load_instance(f) for f in files]
+    values = [optima[i.name]["value"] for i in insts]
+    for labels in (16, 1024):
+        results = lagrangian_bounds(insts, values, iterations=30, labels=labels)
+        assert all(r.labels == labels and r.bound >= v - 1e-6 for r, v in zip(results, values))
+    timed = lagrangian_bounds(insts, values, iterations=30, time_limit=5.0)
+    assert timed[0].labels == lagrange.memory_labels(lagrange.batch_shape(insts), True, 3, 5.0, 30) > lagrange.MAX_MEMORY_UNITS
+    assert main(["bound", str(files[0]), "--iterations", "20", "--memory-labels", "32"]) == 0
+    row = next(line.split() for line in capsys.readouterr().out.splitlines() if line.startswith(insts[0].name))
+    assert float(row[2]) >= values[0] - 1e-6
+    assert main(["bound", str(files[0]), "--memory-labels", "0"]) == 2
+    assert "--memory-labels" in capsys.readouterr().err
 
 
 def test_bound_command(tmp_path, capsys):

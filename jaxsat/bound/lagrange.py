@@ -18,7 +18,7 @@ which is larger (the objective is concave in y = sum a x), solved in closed form
 in increasing lambda_v / a_v. The orbit problem is a longest path over the orbit's windows in start order, with
 an edge u -> v where v can follow u (end of u + setup u->v <= start of v, in the checker's
 arithmetic) and memory in the labels: each window's memory need is rounded down to a whole number
-of L-ths of the orbit's capacity (L labels, 48 to 384 by the batch's size: memory_labels; so every
+of L-ths of the orbit's capacity (L labels, 48 to 384 by the batch's size, up to 1536 where a time limit's share pays: memory_labels; so every
 feasible schedule stays within the rounded capacity) and the DP keeps the best path per memory
 used; memory is priced too (mu_k), which recovers part of what the rounding gives away. Where an orbit has agile windows (latest
 start > start), or windows with equal starts that may follow each other, the visiting order is
@@ -92,6 +92,18 @@ MEMORY_UNITS = 48  # memory labels per orbit at least: needs rounded down to 1/4
 # slack is the sequencing it drops, not the rounding (15-300, 300 steps: 6.43 % at 48, 6.62 % at 384).
 MAX_MEMORY_UNITS = 384
 LABEL_WORK = 8e6
+# Under a time limit a sequenced batch takes more labels where its share buys them: the most (a
+# multiple of 16, up to MAX_SHARE_LABELS) whose `iterations` steps, estimated at
+# ORDERED_CELL_SECONDS per cell (orbits x windows^2 x labels, measured on 2 cores: 9-40, ten files,
+# 15 ms a step at 384 labels, 27 ms at 768), fill SHARE_FILL of the share, and never fewer than
+# the size rule above gives. Labels beat steps there: 9-40 at 10 s per instance (a 10 s share for
+# the ten files, from their 10 s schedules) is 0.485 / 0.457 / 0.415 / 0.408 % above the optima on
+# average with 384 / 512 / 768 / 1280 labels (300, 300, 300, 240 steps), and 0.457 % with 600 steps
+# at 384; at 2 s (a 2 s share) 384 labels and 120 steps give 0.568 %, 128 labels and 300 steps
+# 0.706 %, 512 and 80 steps 0.788 %: hence the size rule as the floor.
+MAX_SHARE_LABELS = 1536
+ORDERED_CELL_SECONDS = 4.5e-10
+SHARE_FILL = 0.7
 # Steps without a lower bound (by more than MIN_GAIN of it) before the step size halves. Without
 # MIN_GAIN a step too large for a big instance kept finding tiny improvements and never halved
 # (ONERA-1000, 300 steps from its 30 s schedule: 20.8 % gap). Measured from the 10 s / 30 s
@@ -188,13 +200,20 @@ def batch_shape(instances: Sequence[Instance]) -> tuple[int, int, int, int]:
     return tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))  # type: ignore[return-value]
 
 
-def memory_labels(shape: tuple[int, int, int, int], ordered: bool) -> int:
-    """The memory labels for a batch of this padded shape (see LABEL_WORK), a multiple of 16."""
+def memory_labels(shape: tuple[int, int, int, int], ordered: bool, batch: int = 1, share: float | None = None,
+                  steps: int = 0) -> int:
+    """The memory labels for a batch of `batch` instances of this padded shape (see LABEL_WORK), a
+    multiple of 16; with the bound's `share` of a time limit (seconds) and its `steps`, as many
+    more as those steps can pay for (MAX_SHARE_LABELS)."""
     m, w = shape[0], shape[1]
     if not ordered:
         return MEMORY_UNITS
     fit = LABEL_WORK / (m * w * w)
-    return int(min(MAX_MEMORY_UNITS, max(MEMORY_UNITS, fit // 16 * 16)))
+    labels = int(min(MAX_MEMORY_UNITS, max(MEMORY_UNITS, fit // 16 * 16)))
+    if share is not None and steps > 0:
+        afford = SHARE_FILL * share / (steps * ORDERED_CELL_SECONDS * batch * m * w * w)
+        labels = max(labels, int(min(MAX_SHARE_LABELS, afford // 16 * 16)))
+    return labels
 
 
 def window_order(inst: Instance) -> list[np.ndarray]:
@@ -584,16 +603,18 @@ def grid_step(instances: Sequence[Instance], share: float | None = None) -> tupl
     return chosen
 
 
-def _batch(instances: Sequence[Instance], step: float | None = None, share: float | None = None):
+def _batch(instances: Sequence[Instance], step: float | None = None, share: float | None = None, steps: int = 0,
+           labels: int | None = None):
     """(shape, [K] batched DualProblem, kernel, labels, grid step or None) of one padded batch; `kernel`: the orbit
     term (dual_value): "ordered" where some orbit keeps its order, else "timed" where the agile
     orbits fit a time grid (grid_step, from the bound's `share` of a time limit if given; `step`:
-    this grid step instead, fixed_grid), else "knapsack"; `labels`: memory labels (memory_labels)."""
+    this grid step instead, fixed_grid), else "knapsack"; `labels`: memory labels of a sequenced batch
+    (default memory_labels, from the share and its `steps` where given)."""
     shape = batch_shape(instances)
     ordered = any_sequenced(instances)
     grid = None if ordered else grid_step(instances, share) if step is None else fixed_grid(instances, step)
     kernel = "ordered" if ordered else "timed" if grid is not None else "knapsack"
-    labels = memory_labels(shape, ordered)
+    labels = memory_labels(shape, ordered, len(instances), share, steps) if labels is None or not ordered else labels
     grids: list[list[OrbitGrid] | None] = [None] * len(instances)
     pad = (1, 1, 1, 1, 1)
     if kernel == "timed":
@@ -662,7 +683,8 @@ def _chunk_fits(elapsed: float, cost: float, limit: float, warm: bool, next_step
 
 def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | None = None, iterations: int = 300,
                       chunk: int = 50, time_limit: float | None = None, starts: Sequence[list[list[int]]] | None = None,
-                      prepared: tuple | None = None, grid_step: float | None = None) -> list[BoundResult]:
+                      prepared: tuple | None = None, grid_step: float | None = None,
+                      labels: int | None = None) -> list[BoundResult]:
     """Upper bounds for `instances` (all in one padded batch). `targets`: a known schedule's value
     per instance (Polyak's step aims at it; default 0). `starts`: schedules whose marginal values
     w_i e^{-y_i} start the prices (default: w_i / 2). Stops after `iterations` steps or `time_limit`
@@ -670,10 +692,11 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
     start only while time is left, see WARM_STEPS; a chunk starts only where its last measured
     cost still fits). `prepared`: these instances' batch as compile_in_background built it, with
     its measured step costs (else it is built here). `grid_step`: seconds per grid point of
-    an agile batch's timed term (default: the finest within GRID_WORK)."""
+    an agile batch's timed term (default: the finest within GRID_WORK). `labels`: memory labels per
+    orbit of a batch with a sequenced orbit (default memory_labels; an unsequenced batch keeps 48)."""
     with jax.enable_x64(True):
         t0 = time.perf_counter()
-        shape, batch, kernel, labels, step, *measured = prepared or _batch(instances, grid_step, time_limit)
+        shape, batch, kernel, labels, step, *measured = prepared or _batch(instances, grid_step, time_limit, iterations, labels)
         # seconds per dual step by orbit term: the warm-up's (compile_in_background), then each chunk's own
         costs = dict(measured[0]) if measured else {}
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
@@ -724,7 +747,7 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
     def warm() -> None:
         try:
             with jax.enable_x64(True):
-                prepared = _batch(instances, share=share)
+                prepared = _batch(instances, share=share, steps=iterations)
                 shape, batch, kernel, labels, _ = prepared
                 state = (*_start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
                                        batch.busy_capacity.shape[-1]), jnp.full(len(instances), PATIENCE, jnp.int32))

@@ -146,6 +146,16 @@ MOMENTUM = {"timed": 0.5}
 TIMED_THETA = 0.5
 TIMED_HALVING = 20
 MIN_PATIENCE = 3
+# The step scale the descent starts from, by orbit term (1 where not named). The sequenced DP's
+# steps start at 1.5: from the 10 s schedules, mean gap in a bound share of S seconds, theta 1 ->
+# 1.5 (one run each): 9-40 (S = 2 / 10) 0.670 / 0.602 -> 0.657 / 0.584 %, 9-50 0.854 / 0.561 ->
+# 0.848 / 0.524, 9-60 0.739 / 0.399 -> 0.681 / 0.381, 21-120 (0.6 / 3) 3.954 / 0.336 -> 1.778 /
+# 0.241, 42-120 0.822 / 0.122 -> 0.751 / 0.080. Theta 2 was mixed (9-60: 0.811 / 0.364); a theta
+# that grows by 1.05-1.1 after every improving step (up to 2) is tighter where the share buys
+# 150-300 steps (42-120 in 3 s: 0.04 %) and looser where it buys 20-50 (42-120 in 0.6 s: 1.2-1.3
+# %). The knapsack keeps 1 (ONERA-500 in 3 s: 3.97 % against 4.04 % at 1.5; 15-300's warm-up:
+# 4.05 against 4.09 %).
+START_THETA = {"ordered": 1.5}
 
 
 def budget_patience(steps: float) -> int:
@@ -645,8 +655,8 @@ def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[Phase
     cost more than they save: 15-300, 300 steps, 3.30 % cold against 3.93 % after 100 knapsack
     steps), which start from TIMED_THETA with a patience from the steps left (budget_patience)."""
     if kernel != "timed" or not timed:
-        return [Phase(kernel, iterations, chunk)]
-    return [Phase("knapsack", WARM_STEPS, chunk),
+        return [Phase(kernel, iterations, chunk, START_THETA.get(kernel, 1.0))]
+    return [Phase("knapsack", WARM_STEPS, chunk, START_THETA.get("knapsack", 1.0)),
             Phase("timed", iterations, max(1, chunk // TIMED_CHUNK), TIMED_THETA, None)]
 
 
@@ -705,8 +715,9 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
         lam, mu, nu, xi, target, theta, best, stall, heading = _start_state(lam, targets, shape[0], cuts)
         done, term = 0, kernel
         for phase, (name, total, size, theta0, patience) in enumerate(_phases(kernel, iterations, chunk, time_limit is not None)):
-            if phase:  # a new relaxation: its own step size and heading
-                theta, stall, heading = jnp.full_like(theta, theta0), jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)
+            theta = jnp.full_like(theta, theta0)  # each relaxation starts from its own step scale
+            if phase:  # ... and its own stall count and heading
+                stall, heading = jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)
             if patience is None:  # (only under a time limit) from the steps the rest of it buys
                 left = time_limit - (time.perf_counter() - t0)
                 patience = budget_patience(min(total, left / costs[name]) if costs.get(name) else total)

@@ -227,6 +227,25 @@ def test_every_orbit_combination_applies_each_orbits_best_improving_lane(cases):
         assert r.value >= expected_value(inst, start) and r.value == expected_value(inst, r.windows)
 
 
+def test_a_lane_within_rounding_of_the_current_value_is_no_move():
+    """lane_scores: a lane an ulp or two off the current value (what a lane that changes nothing
+    can come out at in float32) is neither a gain nor a walk; a real gain wins; without one, the
+    walk picks only lanes that change the value within the tolerance of the best."""
+    state = rc.ImproveState(schedule=None, value=jnp.float32(240.0), best=None, best_value=jnp.float32(240.0),
+                            tolerance=jnp.float32(0.01), accepted=jnp.int32(0), improved=jnp.int32(0))
+    ulp = float(np.spacing(np.float32(240.0)))
+    noise = [240.0 + ulp, 240.0 - 2 * ulp, 240.0]
+    values = jnp.asarray(noise + [239.0, 230.0], jnp.float32)  # then a walk within 1 %, one outside it
+    scores = jax.jit(rc.lane_scores)
+    for seed in range(20):
+        improving, score = scores(values, state, jnp.float32(1.0), jax.random.PRNGKey(seed))
+        assert not np.any(improving) and int(jnp.argmax(score)) == 3 and np.all(np.asarray(score)[[0, 1, 2, 4]] < 0)
+    improving, score = scores(jnp.append(values, jnp.float32(240.5)), state, jnp.float32(1.0), jax.random.PRNGKey(0))
+    assert np.flatnonzero(np.asarray(improving)).tolist() == [5] and int(jnp.argmax(score)) == 5
+    _, score = scores(values, state, jnp.float32(0.0), jax.random.PRNGKey(0))  # cooled: no walk at all
+    assert np.all(np.asarray(score) < 0)
+
+
 def test_the_automatic_reach_covers_the_most_windows_open_at_once(cases, monkeypatch):
     """most_open == a count at every window's start and latest start; auto_reach is REACH_SLACK
     times it in REACH_STEP steps, or every window where that is over REACH_SHARE of the widest orbit's."""

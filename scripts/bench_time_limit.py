@@ -75,11 +75,17 @@ def instances_of(name: str, count: int):
 
 
 def optima() -> dict[str, float]:
+    """Proven optima by instance name: data/optima.json (every shipped set), else the paper
+    protocol's CP-SAT cells."""
+    out: dict[str, float] = {}
     path = ROOT / "docs" / "results" / "paper" / "cells.csv"
-    if not path.exists():
-        return {}
-    with open(path, newline="") as f:
-        return {r["instance"]: float(r["value"]) for r in csv.DictReader(f) if r["solver"] == "cpsat-optimum" and r["status"] == "OPTIMAL"}
+    if path.exists():
+        with open(path, newline="") as f:
+            out = {r["instance"]: float(r["value"]) for r in csv.DictReader(f) if r["solver"] == "cpsat-optimum" and r["status"] == "OPTIMAL"}
+    shipped = ROOT / "data" / "optima.json"
+    if shipped.exists():
+        out.update({name: float(row["value"]) for name, row in json.loads(shipped.read_text())["optima"].items()})
+    return out
 
 
 def main() -> int:
@@ -131,6 +137,8 @@ def main() -> int:
                     # The Lagrangian bound written with each schedule (None with bound_iterations = 0).
                     "mean_gap_pct": (float(np.mean([100 * r.info.details["bound"]["gap"] for r in results]))
                                      if all("bound" in r.info.details for r in results) else None),
+                    "gaps_pct": ({inst.name: 100 * r.info.details["bound"]["gap"] for inst, r in zip(instances, results)}
+                                 if all("bound" in r.info.details for r in results) else None),
                 }
                 with open(args.out, "a") as f:
                     f.write(json.dumps(row) + "\n")

@@ -1,0 +1,68 @@
+"""The recreate pass at a fixed number of steps from greedy (no time limit, so the same run on
+any machine): the default settings' lanes, chains, acceptance and moves, one batch per set.
+Prints, per set, the mean value and, where data/optima.json proves the optima, the mean and worst
+share of them; `--repo` runs another checkout (e.g. a git worktree of an older commit) beside
+this one, each in a fresh process.
+
+    .venv/bin/python scripts/bench_recreate_steps.py --set 9-50 9-60 --steps 10000
+    .venv/bin/python scripts/bench_recreate_steps.py --set 15-300 --steps 3000 --repo ../old
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+CODE = """
+import json, sys
+import numpy as np
+sys.path.insert(0, {repo!r})
+from jaxsat.baselines.greedy import greedy_windows
+from jaxsat.generate import generate_instance
+from jaxsat.improve.recreate import recreate_pass
+from jaxsat.instance import load_instance
+from jaxsat.parallel import available_cores
+from jaxsat.settings import Settings
+s = Settings()
+files = {files!r}
+insts = [load_instance(f) for f in files] if files else [generate_instance({name!r}, i, 0) for i in range({count!r})]
+res = recreate_pass(insts, [greedy_windows(i) for i in insts], s.recreate_lanes, {steps!r}, seed=0, devices=available_cores(),
+                    completion=s.recreate_completion, tolerance=s.recreate_tolerance, chains=s.recreate_chains,
+                    every_orbit=s.recreate_every_orbit, reach=s.recreate_reach, span=s.recreate_span, long_every=s.recreate_long_every)
+optima = json.load(open({optima!r}))["optima"]
+share = [100 * r.value / optima[i.name]["value"] for r, i in zip(res, insts) if i.name in optima]
+print(json.dumps({{"values": [r.value for r in res], "mean_value": float(np.mean([r.value for r in res])),
+                  "optimum_share_mean_pct": float(np.mean(share)) if share else None,
+                  "optimum_share_worst_pct": min(share) if share else None,
+                  "accepted": sum(r.accepted for r in res)}}))
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--set", nargs="+", required=True, dest="sets", help="data/sets folders, or shapes to generate (seed 0)")
+    ap.add_argument("--count", type=int, default=3, help="instances of a generated shape")
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--repo", type=Path, help="another checkout to run beside this one (the baseline)")
+    ap.add_argument("--out", type=Path, help="a JSON-lines file the rows are appended to")
+    a = ap.parse_args()
+    for name in a.sets:
+        files = [str(f) for f in sorted((ROOT / "data" / "sets" / name).glob("*.json"))]
+        for label, repo in [("this", ROOT), *([("baseline", a.repo.resolve())] if a.repo else [])]:
+            code = CODE.format(repo=str(repo), files=files, name=name, count=a.count, steps=a.steps,
+                               optima=str(ROOT / "data" / "optima.json"))
+            out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=repo)
+            row = {"set": name, "steps": a.steps, "checkout": label, "repo": str(repo), **json.loads(out.stdout.strip().splitlines()[-1])}
+            print(json.dumps(row), flush=True)
+            if a.out:
+                with a.out.open("a") as f:
+                    f.write(json.dumps(row) + "\n")
+
+
+if __name__ == "__main__":
+    main()

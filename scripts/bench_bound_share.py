@@ -14,12 +14,9 @@ checkout, e.g. a git worktree of an older commit), so two versions compare in on
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from checkouts import ROOT, checkouts, emit, run_row
 
 CODE = """
 import json, sys, time
@@ -54,8 +51,7 @@ print(json.dumps({{"steps": r[0].iterations, "memory_labels": r[0].labels, "orbi
 def run(repo: Path, files: list[Path], schedules: Path, share: float, iterations: int) -> dict:
     code = CODE.format(repo=str(repo), files=[str(f.resolve()) for f in files], schedules=str(schedules.resolve()),
                        share=share, iterations=iterations, optima=str(ROOT / "data" / "optima.json"))
-    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=repo)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_row(code, repo)
 
 
 def main() -> None:
@@ -67,13 +63,9 @@ def main() -> None:
     ap.add_argument("--repo", type=Path, help="another checkout to run beside this one (the baseline)")
     ap.add_argument("--out", type=Path, help="a JSON-lines file the rows are appended to")
     a = ap.parse_args()
-    for label, repo in [("this", ROOT), *([("baseline", a.repo.resolve())] if a.repo else [])]:
-        row = {"checkout": label, "repo": str(repo), "files": len(a.files), "share": a.share,
-               **run(repo, a.files, a.schedules, a.share, a.iterations)}
-        print(json.dumps(row), flush=True)
-        if a.out:
-            with a.out.open("a") as f:
-                f.write(json.dumps(row) + "\n")
+    for label, repo in checkouts(a.repo):
+        emit({"checkout": label, "repo": str(repo), "files": len(a.files), "share": a.share,
+              **run(repo, a.files, a.schedules, a.share, a.iterations)}, a.out)
 
 
 if __name__ == "__main__":

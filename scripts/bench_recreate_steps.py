@@ -11,12 +11,9 @@ this one, each in a fresh process.
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from checkouts import ROOT, checkouts, emit, run_row
 
 CODE = """
 import json, sys
@@ -53,15 +50,10 @@ def main() -> None:
     a = ap.parse_args()
     for name in a.sets:
         files = [str(f) for f in sorted((ROOT / "data" / "sets" / name).glob("*.json"))]
-        for label, repo in [("this", ROOT), *([("baseline", a.repo.resolve())] if a.repo else [])]:
+        for label, repo in checkouts(a.repo):
             code = CODE.format(repo=str(repo), files=files, name=name, count=a.count, steps=a.steps,
                                optima=str(ROOT / "data" / "optima.json"))
-            out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, cwd=repo)
-            row = {"set": name, "steps": a.steps, "checkout": label, "repo": str(repo), **json.loads(out.stdout.strip().splitlines()[-1])}
-            print(json.dumps(row), flush=True)
-            if a.out:
-                with a.out.open("a") as f:
-                    f.write(json.dumps(row) + "\n")
+            emit({"set": name, "steps": a.steps, "checkout": label, "repo": str(repo), **run_row(code, repo)}, a.out)
 
 
 if __name__ == "__main__":

@@ -227,22 +227,35 @@ def test_every_orbit_combination_applies_each_orbits_best_improving_lane(cases):
         assert r.value >= expected_value(inst, start) and r.value == expected_value(inst, r.windows)
 
 
-def test_a_lane_within_rounding_of_the_current_value_is_no_move():
-    """lane_scores: a lane an ulp or two off the current value (what a lane that changes nothing
-    can come out at in float32) is neither a gain nor a walk; a real gain wins; without one, the
-    walk picks only lanes that change the value within the tolerance of the best."""
+def test_a_lane_that_puts_back_what_it_ruined_is_no_move(cases):
+    """`unchanged` is True exactly for the lanes whose refill equals the slice they ruined (a
+    plain comparison of the rebuilt orbit with the old one), and lane_scores takes such a lane for
+    neither a gain nor a walk whatever its float32 value (an ulp off the current one); a real gain
+    wins; without one the walk picks only changing lanes within the tolerance of the best."""
+    noops = moves = 0
+    for case, (inst, greedy) in enumerate(cases[:20]):
+        problem, schedule, _, found = _lanes(inst, greedy, "random", lanes=32, seed=500 + case)
+        got = np.asarray(jax.jit(rc.unchanged)(schedule, jax.tree.map(jnp.asarray, found)))
+        for b in range(32):
+            k, cut, resume, count = (int(found.move.orbit[b, 0]), int(found.move.cut[b, 0]), int(found.move.resume[b, 0]),
+                                     int(found.count[b, 0]))
+            rebuilt = greedy[k][:cut] + found.segment[b, 0, :count].tolist() + greedy[k][resume:]
+            assert got[b] == (rebuilt == greedy[k]), (inst.name, b)
+            noops += bool(got[b])
+            moves += not got[b]
+    assert noops > 20 and moves > 20  # both kinds met (measured: many of each)
     state = rc.ImproveState(schedule=None, value=jnp.float32(240.0), best=None, best_value=jnp.float32(240.0),
                             tolerance=jnp.float32(0.01), accepted=jnp.int32(0), improved=jnp.int32(0))
     ulp = float(np.spacing(np.float32(240.0)))
-    noise = [240.0 + ulp, 240.0 - 2 * ulp, 240.0]
-    values = jnp.asarray(noise + [239.0, 230.0], jnp.float32)  # then a walk within 1 %, one outside it
+    values = jnp.asarray([240.0 + ulp, 240.0 - 2 * ulp, 239.0, 230.0, 240.5], jnp.float32)
+    changes = jnp.asarray([False, False, True, True, False])  # the gain of 0.5 comes from a lane that changes nothing
     scores = jax.jit(rc.lane_scores)
     for seed in range(20):
-        improving, score = scores(values, state, jnp.float32(1.0), jax.random.PRNGKey(seed))
-        assert not np.any(improving) and int(jnp.argmax(score)) == 3 and np.all(np.asarray(score)[[0, 1, 2, 4]] < 0)
-    improving, score = scores(jnp.append(values, jnp.float32(240.5)), state, jnp.float32(1.0), jax.random.PRNGKey(0))
-    assert np.flatnonzero(np.asarray(improving)).tolist() == [5] and int(jnp.argmax(score)) == 5
-    _, score = scores(values, state, jnp.float32(0.0), jax.random.PRNGKey(0))  # cooled: no walk at all
+        improving, score = scores(values, state, jnp.float32(1.0), jax.random.PRNGKey(seed), changes)
+        assert not np.any(improving) and int(jnp.argmax(score)) == 2 and np.all(np.asarray(score)[[0, 1, 3, 4]] < 0)
+    improving, score = scores(values, state, jnp.float32(1.0), jax.random.PRNGKey(0), jnp.asarray([True, False, True, True, True]))
+    assert np.flatnonzero(np.asarray(improving)).tolist() == [0, 4] and int(jnp.argmax(score)) == 4
+    _, score = scores(values, state, jnp.float32(0.0), jax.random.PRNGKey(0), changes)  # cooled: no walk at all
     assert np.all(np.asarray(score) < 0)
 
 

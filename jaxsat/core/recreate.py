@@ -59,14 +59,13 @@ LONG_EVERY = 4
 LANE_GROUPS = 4
 EVERY_WINDOW = MAX_ACTIONS  # a `reach` no orbit has: every window is a candidate for every gap
 # A lane's value is the step's Marginals plus its gains, in float32, so a lane that changes nothing
-# (no ruin, nothing put in) can come out an ulp or two off the current value: taken for a change,
-# it was a walk that did nothing, or a "gain" of rounding noise. Values within VALUE_NOISE
-# (relative) of the current one count as equal. At fixed steps from greedy (2 chains of 128 lanes,
-# seed 0), mean share of the proven optima, none -> 1e-6: 9-50 (10000 steps) 99.81 -> 99.93 %,
-# 9-60 99.84 -> 99.92 % (5000 steps: 99.70 -> 99.88; 1e-7 99.87, 1e-5 99.89), 9-40 99.86 -> 99.87 %;
-# mean value at 3000 steps, 21-120 606.66 -> 607.04, 15-300 1517.01 -> 1519.86 (1e-7 1517.64, 1e-5
-# 1519.36); the steps that accept a move fall by about a tenth.
-VALUE_NOISE = 1e-6
+# (it puts back what it ruined) can come out an ulp or two off the current value: taken for a
+# change, it was a walk that did nothing or a "gain" of rounding noise. Such lanes are no move
+# (`unchanged`). At fixed steps from greedy (scripts/bench_recreate_steps.py, seed 0), before ->
+# after: 9-50 (10000 steps) 99.81 -> 99.95 % of the optima, 9-60 (5000) 99.70 -> 99.88 %, 15-300
+# (3000) 1518.06 -> 1519.41. Tried instead: counting every lane within 1e-6 (relative) of the
+# current value as no move: about as good on those (99.93 / 99.88 %, 1520.62), but it also blocks
+# ONERA's small true gains (ONERA-500 at 30 s: 175.32-175.37 against 175.51-175.54).
 
 
 @array_dataclass
@@ -543,14 +542,25 @@ def init_improve(problem: Problem, schedule: Schedule, tolerance=0.0) -> Improve
                         accepted=zero, improved=zero)
 
 
-def lane_scores(values: chex.Array, state: ImproveState, cooling, key: chex.PRNGKey) -> tuple[chex.Array, chex.Array]:
+def unchanged(schedule: Schedule, found: Candidate) -> chex.Array:
+    """[B] bool: lanes whose moves put back exactly what they ruined (the schedule unchanged)."""
+    w = schedule.seq.shape[1]
+    t = jnp.arange(w)
+    old = schedule.seq[found.move.orbit[..., None], jnp.clip(found.move.cut[..., None] + t, 0, w - 1)]  # [B, D, W]
+    same = (found.count == found.move.resume - found.move.cut) & jnp.all((t >= found.count[..., None]) | (found.segment == old), axis=-1)
+    return jnp.all(same | ~found.active, axis=-1)
+
+
+def lane_scores(values: chex.Array, state: ImproveState, cooling, key: chex.PRNGKey,
+                changes: chex.Array | None = None) -> tuple[chex.Array, chex.Array]:
     """([B] bool: lanes that raise the value, [B] score; the step takes the lane of the highest
     score if it is >= 0) for lane `values` [B]: the best lane if it raises the value; else a random
     lane of those that change the value but stay within state.tolerance * cooling of the best (a
-    walk off the local optimum, record-to-record travel). Changes within VALUE_NOISE are none."""
-    noise = VALUE_NOISE * jnp.abs(state.value)
-    improving = values > state.value + noise
-    walk = (jnp.abs(values - state.value) > noise) & (values >= state.best_value * (1.0 - state.tolerance * cooling))
+    walk off the local optimum, record-to-record travel). `changes` [B] (default all): lanes that
+    change the schedule; the others are no move, whatever their float32 value (`unchanged`)."""
+    changes = jnp.ones(values.shape, bool) if changes is None else changes
+    improving = changes & (values > state.value)
+    walk = changes & (values != state.value) & (values >= state.best_value * (1.0 - state.tolerance * cooling))
     return improving, jnp.where(improving, 2.0 + values - state.value,
                                 jnp.where(walk, jax.random.uniform(key, values.shape), -1.0))
 
@@ -569,7 +579,7 @@ def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes
     line = timeline(problem, state.schedule)
     k_lanes, k_pick = jax.random.split(key)
     found = evaluate(problem, order, state.schedule, line, span, jax.random.split(k_lanes, lanes))
-    improving, score = lane_scores(found.value, state, cooling, k_pick)
+    improving, score = lane_scores(found.value, state, cooling, k_pick, ~unchanged(state.schedule, found))
     b = jnp.argmax(score)  # the first of equal scores: the same lane on any device count
     pick = jax.tree.map(lambda x: x[b], found)
     accept = score[b] >= 0.0

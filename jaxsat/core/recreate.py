@@ -58,14 +58,6 @@ LONG_EVERY = 4
 # runs to its own longest refill, not the step's (same results, less idle lane work).
 LANE_GROUPS = 4
 EVERY_WINDOW = MAX_ACTIONS  # a `reach` no orbit has: every window is a candidate for every gap
-# A lane's value is the step's Marginals plus its gains, in float32, so a lane that changes nothing
-# (it puts back what it ruined) can come out an ulp or two off the current value: taken for a
-# change, it was a walk that did nothing or a "gain" of rounding noise. Such lanes are no move
-# (`unchanged`). At fixed steps from greedy (scripts/bench_recreate_steps.py, seed 0), before ->
-# after: 9-50 (10000 steps) 99.81 -> 99.95 % of the optima, 9-60 (5000) 99.70 -> 99.88 %, 15-300
-# (3000) 1518.06 -> 1519.41. Tried instead: counting every lane within 1e-6 (relative) of the
-# current value as no move: about as good on those (99.93 / 99.88 %, 1520.62), but it also blocks
-# ONERA's small true gains (ONERA-500 at 30 s: 175.32-175.37 against 175.51-175.54).
 
 
 @array_dataclass
@@ -542,6 +534,14 @@ def init_improve(problem: Problem, schedule: Schedule, tolerance=0.0) -> Improve
                         accepted=zero, improved=zero)
 
 
+# A lane's value is the step's Marginals plus its gains, in float32, so a lane that changes nothing
+# (it puts back what it ruined) can come out an ulp or two off the current value: taken for a
+# change, it was a walk that did nothing or a "gain" of rounding noise. Such lanes are no move
+# (`unchanged`). At fixed steps from greedy (scripts/bench_recreate_steps.py, seed 0), before ->
+# after: 9-50 (10000 steps) 99.81 -> 99.95 % of the optima, 9-60 (5000) 99.70 -> 99.88 %, 15-300
+# (3000) 1518.06 -> 1519.41. Tried instead: counting every lane within 1e-6 (relative) of the
+# current value as no move: about as good on those (99.93 / 99.88 %, 1520.62), but it also blocks
+# ONERA's small true gains (ONERA-500 at 30 s: 175.32-175.37 against 175.51-175.54).
 def unchanged(schedule: Schedule, found: Candidate) -> chex.Array:
     """[B] bool: lanes whose moves put back exactly what they ruined (the schedule unchanged)."""
     w = schedule.seq.shape[1]

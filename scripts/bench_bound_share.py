@@ -23,12 +23,11 @@ import json, sys, time
 import numpy as np
 sys.path.insert(0, {repo!r})
 from jaxsat.bound import lagrange
-from jaxsat.check import check_schedule
+from pathlib import Path
+from jaxsat.bound.rows import reference_schedules
 from jaxsat.instance import load_instance
 insts = [load_instance(f) for f in {files!r}]
-docs = [json.load(open({schedules!r} + "/" + i.name + ".schedule.json")) for i in insts]
-values = [check_schedule(i, d).value for i, d in zip(insts, docs)]
-starts = [[[o["window"] for o in seq] for seq in d["orbits"]] for d in docs]
+values, starts, _ = zip(*reference_schedules(insts, Path({schedules!r})))  # checked, as `jaxsat bound --schedules`
 share, iterations = {share!r}, {iterations!r}
 if share:
     prepared = lagrange.compile_in_background(insts, iterations, 10, share=share)()

@@ -19,8 +19,8 @@ in increasing lambda_v / a_v. The orbit problem is a longest path over the orbit
 an edge u -> v where v can follow u (end of u + setup u->v <= start of v, in the checker's
 arithmetic) and memory in the labels: each window's memory need is rounded down to a whole number
 of L-ths of the orbit's capacity (L labels, 48 to 384 by the batch's size, up to 1536 where a time
-limit's share pays for them: memory_labels; so every feasible schedule stays within the rounded capacity) and the DP keeps the best path per memory
-used; memory is priced too (mu_k), which recovers part of what the rounding gives away. Where an orbit has agile windows (latest
+limit's share pays for them: memory_labels; so every feasible schedule stays within the rounded
+capacity) and the DP keeps the best path per memory used; memory is priced too (mu_k), which recovers part of what the rounding gives away. Where an orbit has agile windows (latest
 start > start), or windows with equal starts that may follow each other, the visiting order is
 not the start order. In a batch with a sequenced orbit such an orbit's term drops the sequencing
 (any subset within the memory labels; still a relaxation, looser). A batch without one takes,

@@ -552,13 +552,12 @@ def unchanged(schedule: Schedule, found: Candidate) -> chex.Array:
 
 
 def lane_scores(values: chex.Array, state: ImproveState, cooling, key: chex.PRNGKey,
-                changes: chex.Array | None = None) -> tuple[chex.Array, chex.Array]:
+                changes: chex.Array) -> tuple[chex.Array, chex.Array]:
     """([B] bool: lanes that raise the value, [B] score; the step takes the lane of the highest
     score if it is >= 0) for lane `values` [B]: the best lane if it raises the value; else a random
     lane of those that change the value but stay within state.tolerance * cooling of the best (a
-    walk off the local optimum, record-to-record travel). `changes` [B] (default all): lanes that
-    change the schedule; the others are no move, whatever their float32 value (`unchanged`)."""
-    changes = jnp.ones(values.shape, bool) if changes is None else changes
+    walk off the local optimum, record-to-record travel). `changes` [B]: lanes that change the
+    schedule (~`unchanged`); the others are no move, whatever their float32 value."""
     improving = changes & (values > state.value)
     walk = changes & (values != state.value) & (values >= state.best_value * (1.0 - state.tolerance * cooling))
     return improving, jnp.where(improving, 2.0 + values - state.value,

@@ -203,6 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
                             " its share pays for them)")
     bound.add_argument("--schedules", type=_path, metavar="DIR",
                        help="a solve output folder: its schedules start the prices, and their gap is printed (default: greedy's)")
+    bound.add_argument("--devices", type=int, help=RULES["devices"].help + "; the time-indexed steps of agile instances are"
+                       " split over them")
 
     greedy = sub.add_parser("greedy", help="greedy insertion baseline (see jaxsat/baselines/greedy.py)")
     greedy.add_argument("files", nargs="+", type=_path)
@@ -527,9 +529,11 @@ def cmd_bound(args, status: RunStatus) -> int:
     from .bound.rows import COLUMNS
     from .instance import load_instance
     from .results import table
+    from .solve import start_devices
 
+    devices = start_devices("bound", args.devices)
     instances = [load_instance(f) for f in args.files]
-    print(table(bound_rows(instances, args.schedules, args.iterations, args.grid_step, args.memory_labels), COLUMNS))
+    print(table(bound_rows(instances, args.schedules, args.iterations, args.grid_step, args.memory_labels, devices), COLUMNS))
     return 0
 
 

@@ -61,7 +61,8 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     # the limit buys steps (on 21-120 the compile alone took 1.4 s of a 3 s share). Not beside
     # the greedy warm start: its tracing holds the interpreter that greedy's Python loop needs
     # (15-300 at 2 s per instance: greedy cut at its deadline on all 3 instances, 1273 of 1523).
-    compiling = (compile_in_background(instances, settings.bound_iterations, BOUND_CHUNK[True], share=reserve)
+    compiling = (compile_in_background(instances, settings.bound_iterations, BOUND_CHUNK[True], share=reserve,
+                                       devices=resolve_devices(settings.devices))
                  if reserve is not None and settings.gap_limit is None else None)
     if settings.gap_limit is None:
         results = _search(instances, settings, search_limit, progress, warm, shape=shape, hints=hints)
@@ -187,7 +188,7 @@ def _bounds(instances, starts, values, settings: Settings, time_limit: float | N
     """The Lagrangian bounds of `instances`, all in one batched call, from `starts` (window
     sequences); `prepared`: their batch, built beside the search (compile_in_background)."""
     return lagrangian_bounds(instances, values, settings.bound_iterations, chunk=BOUND_CHUNK[time_limit is not None],
-                             time_limit=time_limit, starts=starts, prepared=prepared)
+                             time_limit=time_limit, starts=starts, prepared=prepared, devices=resolve_devices(settings.devices))
 
 
 def _attach_bounds(results: list[SolveResult], bounds, settings: Settings) -> list[SolveResult]:

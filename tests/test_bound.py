@@ -154,10 +154,10 @@ def test_a_time_limited_bound_starts_no_chunk_its_share_cannot_hold(tiny_pairs):
     insts, _ = tiny_pairs
     batch = [insts[r] for r in range(0, len(insts), 2) if not lagrange.any_sequenced([insts[r]])][:6]
     prepared = lagrange.compile_in_background(batch, iterations=120, chunk=10)()
-    assert prepared is not None and prepared[2] == "timed" and prepared[5]["timed"] > 0
-    slow = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:5], {"timed": 1e3}))
+    assert prepared is not None and prepared[2] == "timed" and prepared[6]["timed"] > 0
+    slow = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:6], {"timed": 1e3}))
     assert all(r.orbit_term == "knapsack" and r.iterations == lagrange.WARM_STEPS for r in slow)
-    cheap = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:5], {"timed": 0.0}))
+    cheap = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:6], {"timed": 0.0}))
     assert all(r.orbit_term == "timed" and r.iterations == lagrange.WARM_STEPS + 120 for r in cheap)  # the warm-up on top
     assert all(c.bound <= s.bound + 1e-9 for c, s in zip(cheap, slow))
 
@@ -468,3 +468,20 @@ def test_gap_limit_needs_a_bound_and_a_percentage(tmp_path, capsys):
         err = capsys.readouterr().err
         assert "--gap-limit" in err and len(err.strip().splitlines()) == 1, err
         assert not (tmp_path / "x").exists()
+
+
+def test_orbit_sums_add_in_orbit_order_whatever_the_padding():
+    """The dual value and the step's norm sum their per-orbit terms left to right (orbit_sum), so a
+    batch padded with empty orbits for the devices (a padded orbit adds 0.0) gives the same bits:
+    against Python's own left-to-right float sum, on values whose sum depends on the order."""
+    from jaxsat.bound.lagrange import orbit_sum
+
+    rng = np.random.default_rng(3)
+    with jax.enable_x64(True):
+        for m in (3, 15, 107):
+            x = rng.standard_normal(m) * 10.0 ** rng.integers(-8, 8, m)
+            left = 0.0
+            for v in x:
+                left += float(v)
+            assert float(orbit_sum(jnp.asarray(x))) == left
+            assert float(orbit_sum(jnp.asarray(np.concatenate([x, np.zeros(5)])))) == left

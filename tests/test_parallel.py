@@ -114,6 +114,37 @@ def one_process(tmp_path_factory):
     return files, out
 
 
+def test_bound_on_two_devices_equals_one():
+    """The bound's timed steps split over 2 devices (a batch of 3 orbits padded to 4, 2 on each):
+    the same bounds to the bit as on one device, untimed and with a time limit's phases (the
+    knapsack warm-up on one device, then the timed steps split); a fixed-window batch (the ordered
+    DP, not split) too."""
+    out = _python(f"""
+        import sys
+        import jax
+        jax.config.update("jax_num_cpu_devices", 2)
+        sys.path.insert(0, {str(ROOT / "tests")!r})
+        import numpy as np
+        from reference import random_tiny_instance
+        from jaxsat.bound import lagrange
+        rng = np.random.default_rng(7)
+        agile = [i for i in (random_tiny_instance(rng, f"a{{r}}", agile=True) for r in range(40)) if not lagrange.any_sequenced([i])][:8]
+        fixed = [random_tiny_instance(rng, f"f{{r}}", agile=False) for r in range(8)]
+        assert max(i.num_orbits for i in agile) == 3
+        with jax.enable_x64(True):
+            two = lagrange._batch(agile, devices=2)
+        assert two[2] == "timed" and two[0][0] == 4 and two[5][0] == 2
+        assert lagrange._batch(fixed, devices=2)[5] is None  # the ordered DP stays on one device
+        for batch, kw in ((agile, dict(iterations=60)), (agile, dict(iterations=20, chunk=10, time_limit=1e6)),
+                          (fixed, dict(iterations=60))):
+            one = [r.bound for r in lagrange.lagrangian_bounds(batch, devices=1, **kw)]
+            two = [r.bound for r in lagrange.lagrangian_bounds(batch, devices=2, **kw)]
+            assert one == two, (kw, one, two)
+            print("equal", len(one))
+    """)
+    assert out.count("equal") == 3
+
+
 def test_cli_devices_two_equals_one(one_process, tmp_path):
     files, reference = one_process
     p = subprocess.run(_solve_cmd(files, tmp_path, "--devices", "2"), capture_output=True, text=True, env=ENV, timeout=300)

@@ -63,6 +63,8 @@ from ..check import failure_product
 from ..errors import FlagError
 from ..instance import Instance
 from ..numerics import TIME_TOL, budget_tolerance
+from ..parallel.devices import resolve as resolve_devices
+from ..parallel.layout import over_orbits, replicate
 from .cuts import CUT_LEVELS, cut_count, time_cuts
 from .timed import (
     GRID_STEPS,
@@ -146,6 +148,12 @@ MOMENTUM = {"timed": 0.5}
 TIMED_THETA = 0.5
 TIMED_HALVING = 20
 MIN_PATIENCE = 3
+# The orbit terms whose steps are split over the devices (over_orbits: the orbits M / D on each,
+# the same bits as on one). Only the timed term's work is compute-bound enough to pay: ms per step,
+# one device -> two (2 cores, medians): 15-300's three instances, timed 264 -> 142; the knapsack
+# 6.6 -> 8.9 (15-300) and 11.1 -> 11.4 (ONERA-500): a scan of tiny steps, each paying the split's
+# sync; the ordered DP 25.8 -> 24.1 (9-60's ten: bound by memory, the cores share it).
+SPLIT_KERNELS = ("timed",)
 # The step scale the descent starts from, by orbit term (1 where not named). The sequenced DP's
 # steps start at 1.5: from the 10 s schedules, mean gap in a bound share of S seconds, theta 1 ->
 # 1.5 (one run each): 9-40 (S = 2 / 10) 0.670 / 0.602 -> 0.657 / 0.584 %, 9-50 0.854 / 0.561 ->
@@ -205,9 +213,11 @@ def dual_shape(inst: Instance) -> tuple[int, int, int, int]:
     return max(1, inst.num_orbits), _round_up(inst.max_windows), _round_up(inst.num_tasks), max(1, r)
 
 
-def batch_shape(instances: Sequence[Instance]) -> tuple[int, int, int, int]:
-    """The dual_shape every instance of a batch fits (the largest of each dimension)."""
-    return tuple(max(d) for d in zip(*(dual_shape(i) for i in instances)))  # type: ignore[return-value]
+def batch_shape(instances: Sequence[Instance], devices: int = 1) -> tuple[int, int, int, int]:
+    """The dual_shape every instance of a batch fits (the largest of each dimension), its orbits
+    padded to a multiple of `devices` (the orbit terms are split over them, over_orbits)."""
+    m, w, n, r = (max(d) for d in zip(*(dual_shape(i) for i in instances)))
+    return -(-m // devices) * devices, w, n, r
 
 
 def memory_labels(shape: tuple[int, int, int, int], ordered: bool, batch: int = 1, share: float | None = None,
@@ -431,14 +441,47 @@ def _relaxed_task(w, lam, a, slots):
     return value, jnp.zeros_like(take).at[order].set(take)
 
 
+def orbit_sum(x: chex.Array) -> chex.Array:
+    """The sum of [M] per-orbit terms, added in orbit order: the same bits whatever the orbits'
+    padding (a padded orbit adds 0.0) and however the program around it is split over devices (a
+    reduction's order is the compiler's, and a descent amplifies its last bit: 15-300, 20 steps,
+    bounds 0.2 % apart on 1 and 2 devices)."""
+    return jax.lax.scan(lambda total, v: (total + v, None), jnp.zeros((), x.dtype), x)[0]
+
+
+def orbit_term(prize: chex.Array, units: chex.Array, follows: chex.Array, slew: chex.Array, grid: OrbitGrid, nu: chex.Array,
+               kernel: str, labels: int) -> tuple[chex.Array, chex.Array, chex.Array]:
+    """(value, [W] visits per window, slew energy paid) of one orbit's term at these prices
+    (dual_value's `kernel` and `labels`, static). prize: [W]; units: [W]; follows, slew: [W, W]
+    ([1, 1] placeholders for an unsequenced batch); grid: the orbit's time grid; nu: [] its energy
+    price."""
+    if kernel == "timed":
+        value, x, slewed = timed_path(prize, grid, nu)
+        # The timed term prices memory only; where memory binds hard (tiny instances: 23 % above
+        # the optimum against the knapsack's 4 %) the knapsack's labels bound the orbit lower.
+        # Both bound the same orbit at these prices, so the orbit takes the lower (and its path).
+        sack, chosen, _ = longest_path(prize, units, follows, None, ordered=False, labels=labels)
+        lower = sack < value
+        return jnp.where(lower, sack, value), jnp.where(lower, chosen.astype(prize.dtype), x), jnp.where(lower, 0.0, slewed)
+    # (an unsequenced orbit's slew is 0: its term drops the sequencing, see dual_problem)
+    ordered = kernel == "ordered"
+    value, chosen, before = longest_path(prize, units, follows, nu * slew if ordered else None, ordered=ordered, labels=labels)
+    if not ordered:
+        return value, chosen.astype(prize.dtype), jnp.zeros((), prize.dtype)
+    # the slew of each chosen window's step from its predecessor (0 for a path's first window)
+    step = slew[jnp.maximum(before, 0), jnp.arange(prize.shape[0])]  # [W]: slew[before[v], v]
+    return value, chosen.astype(prize.dtype), jnp.sum(jnp.where(before >= 0, step, 0.0))
+
+
 def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.Array, xi: chex.Array, kernel: str = "ordered",
-               labels: int = MEMORY_UNITS):
+               labels: int = MEMORY_UNITS, devices: int = 1):
     """(L, subgradient wrt lambda [M * W], wrt mu [M], wrt nu [M], wrt xi [M, Q]) at these prices
     (one instance; xi: the time cuts' prices, cuts.py).
     `kernel` (static) is the orbit term: "ordered" the start-order DP (some orbit is sequenced),
     "knapsack" the unsequenced one (longest_path ordered=False), "timed" time-indexed paths
     (timed.py, agile orbits on a grid); `labels` (static): the memory labels `problem.units`
-    counts in (not the timed kernel's: it prices memory only)."""
+    counts in (not the timed kernel's: it prices memory only); `devices` (static): the orbit terms
+    are split over that many (over_orbits; M a multiple of it)."""
     m, w = problem.valid.shape
     lam_t = lam[problem.task_windows]  # [N, R]
     ex_value, ex_pick = jax.vmap(_exact_task, in_axes=(0, 0, 0, 0, None))(
@@ -454,29 +497,9 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
     prize = lam.reshape(m, w) - mu[:, None] * problem.memory - nu[:, None] * problem.energy
     prize = prize - jnp.einsum("mq,mqw->mw", xi, problem.busy)
     prize = jnp.where(problem.valid, prize, -jnp.inf)
-    if kernel == "timed":
-        value, x, slewed = jax.vmap(timed_path)(prize, problem.grid, nu)  # x: visits per window
-        # The timed term prices memory only; where memory binds hard (tiny instances: 23 % above
-        # the optimum against the knapsack's 4 %) the knapsack's labels bound the orbit lower.
-        # Both bound the same orbit at these prices, so each orbit takes the lower (and its path).
-        sack, chosen, _ = jax.vmap(partial(longest_path, ordered=False, labels=labels))(prize, problem.units, problem.follows, None)
-        lower = sack < value
-        value = jnp.where(lower, sack, value)
-        x = jnp.where(lower[:, None], chosen.astype(prize.dtype), x)
-        slewed = jnp.where(lower, 0.0, slewed)
-    else:
-        # (an unsequenced orbit's slew is 0: its term drops the sequencing, see dual_problem)
-        ordered = kernel == "ordered"
-        value, chosen, before = jax.vmap(partial(longest_path, ordered=ordered, labels=labels))(
-            prize, problem.units, problem.follows, nu[:, None, None] * problem.slew if ordered else None)
-        x = chosen.astype(prize.dtype)
-        # the slew of each chosen window's step from its predecessor (0 for a path's first window)
-        if ordered:
-            step = jnp.take_along_axis(problem.slew, jnp.maximum(before, 0)[:, None, :], axis=1)[:, 0, :]  # [M, W]: slew[k, before[v], v]
-            slewed = jnp.sum(jnp.where(before >= 0, step, 0.0), axis=1)
-        else:
-            slewed = jnp.zeros_like(mu)
-    orbits = jnp.sum(value + mu * problem.memory_capacity + nu * problem.energy_capacity) + jnp.sum(xi * problem.busy_capacity)
+    term = jax.vmap(partial(orbit_term, kernel=kernel, labels=labels))
+    value, x, slewed = over_orbits(term, devices)(prize, problem.units, problem.follows, problem.slew, problem.grid, nu)
+    orbits = orbit_sum(value + mu * problem.memory_capacity + nu * problem.energy_capacity + jnp.sum(xi * problem.busy_capacity, axis=1))
 
     g_lam = x.reshape(-1) - owned
     g_mu = problem.memory_capacity - jnp.sum(x * problem.memory, axis=1)
@@ -486,7 +509,7 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
 
 
 def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, stall, heading, patience, steps: int,
-                   kernel: str, labels: int):
+                   kernel: str, labels: int, devices: int = 1):
     """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta, the
     lowest bound, the steps since it last fell and the heading (the last direction, for MOMENTUM;
     all carried from chunk to chunk, so the step halves after `patience` [K] stalled steps whatever
@@ -496,7 +519,7 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, 
     def one(problem, lam, mu, nu, xi, target, theta, best, stall, heading, patience):
         def body(_, carry):
             lam, mu, nu, xi, theta, best, stall, heading = carry
-            value, g_lam, g_mu, g_nu, g_xi = dual_value(problem, lam, mu, nu, xi, kernel, labels)
+            value, g_lam, g_mu, g_nu, g_xi = dual_value(problem, lam, mu, nu, xi, kernel, labels, devices)
             if beta:
                 g_lam, g_mu, g_nu, g_xi = (g + beta * d for g, d in zip((g_lam, g_mu, g_nu, g_xi), heading))
                 heading = (g_lam, g_mu, g_nu, g_xi)
@@ -510,7 +533,7 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, 
             e_scale = jnp.maximum(problem.energy_capacity, 1e-9)
             t_scale = jnp.maximum(problem.busy_capacity, 1e-9)
             g_mu_s, g_nu_s, g_xi_s = g_mu / m_scale, g_nu / e_scale, g_xi / t_scale
-            norm = jnp.sum(g_lam**2) + jnp.sum(g_mu_s**2) + jnp.sum(g_nu_s**2) + jnp.sum(g_xi_s**2)
+            norm = orbit_sum(jnp.sum(g_lam.reshape(g_mu.shape[0], -1) ** 2, axis=1) + g_mu_s**2 + g_nu_s**2 + jnp.sum(g_xi_s**2, axis=1))
             t = theta * jnp.maximum(value - target, 1e-9 * jnp.maximum(1.0, value)) / jnp.maximum(norm, 1e-18)
             lam = lam - t * g_lam
             mu = jnp.maximum(0.0, mu - t * g_mu_s / m_scale)
@@ -524,8 +547,18 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, 
 
 
 # A module global looked up at call time, so a test can wrap it (chex.assert_max_traces).
-DESCEND_STATIC = ("steps", "kernel", "labels")  # _descend_steps's compile-time arguments
+DESCEND_STATIC = ("steps", "kernel", "labels", "devices")  # _descend_steps's compile-time arguments
 _descend = jax.jit(_descend_steps, static_argnames=DESCEND_STATIC)
+
+
+def _run_chunk(batch: DualProblem, spread: tuple | None, state: tuple, steps: int, kernel: str, labels: int):
+    """`steps` dual steps of `kernel` from `state` (_descend's arguments after the batch): on the
+    batch's copy on every device with the orbit terms split over them where `spread` has one for
+    this kernel (_batch), else on one device. The state is placed as the batch is: a chunk's
+    results come back so, and a first chunk with its state elsewhere would compile a second
+    executable for the next (seconds of a share)."""
+    devices, on = spread if spread is not None and kernel in SPLIT_KERNELS else (1, batch)
+    return _descend(on, *replicate(state, devices), steps=steps, kernel=kernel, labels=labels, devices=devices)
 
 
 @dataclass
@@ -585,12 +618,13 @@ TIMED_CELL_SECONDS = 1.6e-8
 KNAPSACK_CELL_SECONDS = 2.6e-8
 
 
-def grid_step(instances: Sequence[Instance], share: float | None = None) -> tuple[float, int] | None:
+def grid_step(instances: Sequence[Instance], share: float | None = None, devices: int = 1) -> tuple[float, int] | None:
     """(step, block) of the finest of GRID_STEPS whose time grids stay within GRID_WORK on every
     instance, swept in blocks of the batch's smallest gap; None where some observation plus setup
     is shorter than a step or every grid is too large. `share`: the bound's seconds under a time
     limit; then the finest such grid whose timed steps (estimated) fit SHARE_STEPS in the part the
-    warm-up leaves (estimated), else the coarsest within GRID_WORK."""
+    warm-up leaves (estimated; the timed steps split over `devices`, SPLIT_KERNELS), else the
+    coarsest within GRID_WORK."""
     chosen = None
     if share is not None:  # the seconds the timed steps get: what the warm-up (at most WARM_SHARE of it) leaves
         shape = batch_shape(instances)
@@ -607,23 +641,26 @@ def grid_step(instances: Sequence[Instance], share: float | None = None) -> tupl
         if plan[1] > GRID_WORK:
             continue
         chosen = step, plan[0]
-        seconds = TIMED_CELL_SECONDS * plan[1] * len(instances)  # (plan[1]: the largest instance's work)
+        seconds = TIMED_CELL_SECONDS * plan[1] * len(instances) / devices  # (plan[1]: the largest instance's work)
         if share is None or share >= SHARE_STEPS * seconds:
             break  # (no look at coarser grids: their O(W^2) plans are not needed)
     return chosen
 
 
 def _batch(instances: Sequence[Instance], step: float | None = None, share: float | None = None, steps: int = 0,
-           labels: int | None = None):
-    """(shape, [K] batched DualProblem, kernel, labels, grid step or None) of one padded batch; `kernel`: the orbit
+           labels: int | None = None, devices: int = 1):
+    """(shape, [K] batched DualProblem, kernel, labels, grid step or None, spread) of one padded batch;
+    spread: (D, the batch with a copy on each of D = `devices` devices) where its kernel's steps are
+    split over them (SPLIT_KERNELS; the orbits then padded to a multiple of D), else None; `kernel`: the orbit
     term (dual_value): "ordered" where some orbit keeps its order, else "timed" where the agile
     orbits fit a time grid (grid_step, from the bound's `share` of a time limit if given; `step`:
     this grid step instead, fixed_grid), else "knapsack"; `labels`: memory labels of a sequenced batch
     (default memory_labels, from the share and its `steps` where given)."""
-    shape = batch_shape(instances)
     ordered = any_sequenced(instances)
-    grid = None if ordered else grid_step(instances, share) if step is None else fixed_grid(instances, step)
+    grid = None if ordered else grid_step(instances, share, devices) if step is None else fixed_grid(instances, step)
     kernel = "ordered" if ordered else "timed" if grid is not None else "knapsack"
+    split = devices if kernel in SPLIT_KERNELS else 1
+    shape = batch_shape(instances, split)
     labels = memory_labels(shape, ordered, len(instances), share, steps) if labels is None or not ordered else labels
     grids: list[list[OrbitGrid] | None] = [None] * len(instances)
     pad = (1, 1, 1, 1, 1)
@@ -634,7 +671,9 @@ def _batch(instances: Sequence[Instance], step: float | None = None, share: floa
                  for i, gg in zip(instances, gaps)]
         pad = tuple(max(sizes) for sizes in zip(*(grid_sizes(g) for per in grids for g in per)))
     problems = [dual_problem(i, shape, labels, pairs=ordered, grids=g, grid_pad=pad) for i, g in zip(instances, grids)]
-    return shape, jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *problems), kernel, labels, grid and grid[0]
+    arrays = jax.tree.map(lambda *xs: np.stack(xs), *problems)
+    spread = (split, replicate(arrays, split)) if split > 1 else None
+    return shape, replicate(arrays, 1), kernel, labels, grid and grid[0], spread
 
 
 class Phase(NamedTuple):
@@ -694,7 +733,7 @@ def _chunk_fits(elapsed: float, cost: float, limit: float, warm: bool, next_step
 def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | None = None, iterations: int = 300,
                       chunk: int = 50, time_limit: float | None = None, starts: Sequence[list[list[int]]] | None = None,
                       prepared: tuple | None = None, grid_step: float | None = None,
-                      labels: int | None = None) -> list[BoundResult]:
+                      labels: int | None = None, devices: int | None = None) -> list[BoundResult]:
     """Upper bounds for `instances` (all in one padded batch). `targets`: a known schedule's value
     per instance (Polyak's step aims at it; default 0). `starts`: schedules whose marginal values
     w_i e^{-y_i} start the prices (default: w_i / 2). Stops after `iterations` steps or `time_limit`
@@ -703,10 +742,13 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
     cost still fits). `prepared`: these instances' batch as compile_in_background built it, with
     its measured step costs (else it is built here). `grid_step`: seconds per grid point of
     an agile batch's timed term (default: the finest within GRID_WORK). `labels`: memory labels per
-    orbit of a batch with a sequenced orbit (default memory_labels; an unsequenced batch keeps 48)."""
+    orbit of a batch with a sequenced orbit (default memory_labels; an unsequenced batch keeps 48).
+    `devices`: the orbit terms are split over that many devices (default every local one; the
+    same bound on any number at fixed iterations)."""
     with jax.enable_x64(True):
         t0 = time.perf_counter()
-        shape, batch, kernel, labels, step, *measured = prepared or _batch(instances, grid_step, time_limit, iterations, labels)
+        shape, batch, kernel, labels, step, spread, *measured = prepared or _batch(
+            instances, grid_step, time_limit, iterations, labels, resolve_devices(devices))
         # seconds per dual step by orbit term: the warm-up's (compile_in_background), then each chunk's own
         costs = dict(measured[0]) if measured else {}
         lam = np.stack([initial_prices(inst, shape, None if starts is None else starts[r]) for r, inst in enumerate(instances)])
@@ -730,8 +772,7 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
                     break
                 c0 = time.perf_counter()
                 lam, mu, nu, xi, theta, best, stall, heading = jax.block_until_ready(
-                    _descend(batch, lam, mu, nu, xi, target, theta, best, stall, heading, halve, steps=steps, kernel=name,
-                             labels=labels))
+                    _run_chunk(batch, spread, (lam, mu, nu, xi, target, theta, best, stall, heading, halve), steps, name, labels))
                 if prepared is not None or ran:  # (unprepared, a phase's first chunk holds its compile)
                     costs[name] = (time.perf_counter() - c0) / steps
                 ran, done, term = ran + steps, done + steps, name
@@ -743,7 +784,7 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
 
 
 def compile_in_background(instances: Sequence[Instance], iterations: int, chunk: int,
-                          share: float | None = None) -> Callable[[], tuple | None]:
+                          share: float | None = None, devices: int | None = None) -> Callable[[], tuple | None]:
     """Builds the batch of `lagrangian_bounds(instances, iterations=..., chunk=..., time_limit=share)` (an agile
     batch's grid chosen from the share, grid_step) and compiles
     its dual step (one chunk run at neutral prices) in a thread, so that a bound run later
@@ -758,18 +799,18 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
     def warm() -> None:
         try:
             with jax.enable_x64(True):
-                prepared = _batch(instances, share=share, steps=iterations)
-                shape, batch, kernel, labels, _ = prepared
+                prepared = _batch(instances, share=share, steps=iterations, devices=resolve_devices(devices))
+                shape, batch, kernel, labels, _, spread = prepared
                 state = (*_start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
                                        batch.busy_capacity.shape[-1]), jnp.full(len(instances), PATIENCE, jnp.int32))
                 costs = {}
                 for phase, (name, total, size, _, _) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
                     for steps in sorted({min(size, total), total % size} - {0}):
-                        jax.block_until_ready(_descend(batch, *state, steps=steps, kernel=name, labels=labels))
+                        jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels))
                     if phase and total:  # a later phase's cost, for the bound to know before its first chunk
                         steps = min(size, total)
                         c0 = time.perf_counter()
-                        jax.block_until_ready(_descend(batch, *state, steps=steps, kernel=name, labels=labels))
+                        jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels))
                         costs[name] = (time.perf_counter() - c0) / steps
                 built.append((*prepared, costs))
         except Exception:  # noqa: BLE001 - a warm-up only; the bound itself reports any error

@@ -36,10 +36,10 @@ def reference_schedules(instances: Sequence[Instance], folder: Path | None) -> l
 
 
 def bound_rows(instances: Sequence[Instance], folder: Path | None = None, iterations: int = 300,
-               grid_step: float | None = None, labels: int | None = None) -> list[dict]:
+               grid_step: float | None = None, labels: int | None = None, devices: int | None = None) -> list[dict]:
     refs = reference_schedules(instances, folder)
     bounds = lagrangian_bounds(instances, [v for v, _, _ in refs], iterations, starts=[s for _, s, _ in refs], grid_step=grid_step,
-                               labels=labels)
+                               labels=labels, devices=devices)
     return [
         {"instance": inst.name, "value": f"{value:.6f}", "bound": f"{b.bound:.6f}",
          "gap": f"{100 * (1 - value / b.bound) if b.bound > 0 else 0.0:.3f}%", "source": source,

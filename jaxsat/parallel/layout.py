@@ -34,7 +34,7 @@ class Layout:
 
     @property
     def mesh(self) -> Mesh:
-        return Mesh(np.array(jax.local_devices()[: self.devices]), (AXIS,))
+        return device_mesh(self.devices)
 
     @property
     def batch_spec(self) -> PartitionSpec:
@@ -95,3 +95,34 @@ def split_lanes(evaluate, shards: int):
         return jax.tree.map(lambda x: x[:b], jax.lax.all_gather(local, AXIS, tiled=True))
 
     return split
+
+
+def device_mesh(devices: int) -> Mesh:
+    """A one-axis mesh of the first `devices` local devices."""
+    return Mesh(np.array(jax.local_devices()[:devices]), (AXIS,))
+
+
+def over_orbits(fn, devices: int):
+    """`fn` (every argument and result with a leading [M] orbit axis, M a multiple of `devices`)
+    with its M orbits split over the first `devices` devices, M / D on each: the bound's orbit
+    terms (bound.lagrange.dual_value), independent per orbit and most of a dual step's work. An
+    all_gather puts the M results back in orbit order on every device, so what is computed from
+    them is the one-device arithmetic. The identity for one device."""
+    if devices <= 1:
+        return fn
+
+    def split(*args):
+        return jax.tree.map(lambda x: jax.lax.all_gather(x, AXIS, tiled=True), fn(*args))
+
+    # check_vma off: after the all_gather the results are replicated, though the checker cannot
+    # tell (the terms' scans start from constants and carry per-orbit values).
+    return jax.shard_map(split, mesh=device_mesh(devices), in_specs=PartitionSpec(AXIS), out_specs=PartitionSpec(),
+                         check_vma=False)
+
+
+def replicate(tree, devices: int):
+    """`tree`'s arrays with a copy on each of the first `devices` devices, once (an argument of a
+    computation over them placed elsewhere would be moved on every call)."""
+    if devices <= 1:
+        return jax.tree.map(jnp.asarray, tree)
+    return jax.device_put(tree, NamedSharding(device_mesh(devices), PartitionSpec()))

@@ -485,3 +485,37 @@ def test_orbit_sums_add_in_orbit_order_whatever_the_padding():
                 left += float(v)
             assert float(orbit_sum(jnp.asarray(x))) == left
             assert float(orbit_sum(jnp.asarray(np.concatenate([x, np.zeros(5)])))) == left
+
+
+def test_a_knapsack_batch_halves_its_step_by_the_steps_its_share_buys(tiny_pairs, monkeypatch):
+    """Under a time limit an unsequenced batch (the knapsack term, ONERA's) halves its step after
+    budget_patience of the steps its share buys, from the step cost the warm-up measured: a share
+    that buys 60 steps halves after 3 stalled ones, one that buys thousands after PATIENCE, and
+    without a limit PATIENCE; the sequenced DP keeps PATIENCE under any limit."""
+    from jaxsat.bound import lagrange
+
+    insts, _ = tiny_pairs
+    agile = [i for i in insts[0::2] if not lagrange.any_sequenced([i])][:4]
+    monkeypatch.setattr(lagrange, "grid_step", lambda *_: None)  # the knapsack term
+    seen = []
+    descend = lagrange._descend
+
+    def spy(*args, **kw):
+        seen.append(int(np.asarray(args[10])[0]))  # the patience row
+        return descend(*args, **kw)
+
+    monkeypatch.setattr(lagrange, "_descend", spy)
+    prepared = lagrange.compile_in_background(agile, iterations=300, chunk=10)()
+    assert prepared is not None and prepared[2] == "knapsack" and prepared[6]["knapsack"] > 0
+    for cost, want in ((1.0 / 60, lagrange.budget_patience(60)), (1e-6, lagrange.PATIENCE)):
+        seen.clear()
+        lagrange.lagrangian_bounds(agile, iterations=300, chunk=50, time_limit=1.0, prepared=(*prepared[:6], {"knapsack": cost}))
+        assert seen and set(seen) == {want}, (cost, seen)
+    assert lagrange.budget_patience(60) == lagrange.MIN_PATIENCE < lagrange.PATIENCE
+    seen.clear()
+    lagrange.lagrangian_bounds(agile, iterations=20, chunk=10)
+    assert set(seen) == {lagrange.PATIENCE}
+    fixed = insts[1:8:2]
+    seen.clear()
+    lagrange.lagrangian_bounds(fixed, iterations=20, chunk=10, time_limit=1.0)
+    assert set(seen) == {lagrange.PATIENCE}

@@ -179,7 +179,10 @@ class DualProblem:
     profit: chex.Array  # [N] float64, 0 for padding
     task_windows: chex.Array  # [N, R] int32, flat window of each of the task's slots (0 for padding)
     task_slots: chex.Array  # [N, R] bool, real slots
-    exact: chex.Array  # [N] bool, the task's term is enumerated (at most EXACT_WINDOWS windows)
+    exact_tasks: chex.Array  # [NE] int32, the tasks whose term is enumerated (at most EXACT_WINDOWS windows; 0 pads)
+    exact_real: chex.Array  # [NE] bool, a real entry of exact_tasks
+    relaxed_tasks: chex.Array  # [NR] int32, the others (their term relaxed, _relaxed_task; 0 pads)
+    relaxed_real: chex.Array  # [NR] bool
     subsets: chex.Array  # [2^E, E] float64 0/1, every subset of E = min(R, EXACT_WINDOWS) slots
     a: chex.Array  # [M * W] float64, -ln(1 - p) per flat window
     log_miss: chex.Array  # [M * W] float64, ln(1 - p) (p capped at 1 - EPS)
@@ -203,11 +206,24 @@ def _round_up(x: int) -> int:
     return max(PAD, -(-x // PAD) * PAD)
 
 
-def dual_shape(inst: Instance) -> tuple[int, int, int, int]:
-    """(M, W, N, R) padded: orbits, windows per orbit, tasks, windows per task."""
+def _windows_per_task(inst: Instance) -> np.ndarray:
     per_task = np.zeros(inst.num_tasks, int)
     for o in inst.orbits:
         np.add.at(per_task, o.task, 1)
+    return per_task
+
+
+def task_groups(instances: Sequence[Instance]) -> tuple[int, int]:
+    """(NE, NR) padded: the most tasks of an instance whose term is enumerated (at most
+    EXACT_WINDOWS windows) and the most whose term is relaxed. Each group's term runs on its own
+    tasks only: ONERA-1000 has 188 of its 1000 tasks exact, and enumerating all 1000 took 40 % of a step."""
+    counts = [(int(np.sum(per <= EXACT_WINDOWS)), int(np.sum(per > EXACT_WINDOWS))) for per in map(_windows_per_task, instances)]
+    return _round_up(max(c[0] for c in counts)), _round_up(max(c[1] for c in counts))
+
+
+def dual_shape(inst: Instance) -> tuple[int, int, int, int]:
+    """(M, W, N, R) padded: orbits, windows per orbit, tasks, windows per task."""
+    per_task = _windows_per_task(inst)
     r = int(per_task.max()) if inst.num_tasks else 1
     # Orbits are not padded beyond the batch's own count: a padding orbit costs a whole DP.
     return max(1, inst.num_orbits), _round_up(inst.max_windows), _round_up(inst.num_tasks), max(1, r)
@@ -262,14 +278,15 @@ def any_sequenced(instances: Sequence[Instance]) -> bool:
 
 def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None, labels: int = MEMORY_UNITS,
                  pairs: bool = True, grids: list[OrbitGrid] | None = None, grid_pad: tuple[int, ...] = (1, 1, 1, 1, 1),
-                 cut_levels: int = CUT_LEVELS) -> DualProblem:
+                 cut_levels: int = CUT_LEVELS, groups: tuple[int, int] | None = None) -> DualProblem:
     """The instance's arrays for the dual (NumPy, float64), windows sorted by start in each orbit;
     memory needs in `labels`-ths of each orbit's capacity, rounded down. `pairs=False`: `follows`
     and `slew` are [M, 1, 1] placeholders, for a batch with no sequenced orbit (the knapsack
     kernel reads neither; on ONERA-1000 the pair arrays would take 450 MB). `grids`: the orbits'
     time grids (orbit_grids), padded to at least `grid_pad` (K, NB, A, S, B: grid_sizes); None: placeholders.
     `cut_levels`: the time cuts of each unsequenced orbit (cuts.time_cuts; sequenced orbits keep
-    their order, which holds every such cut already, and get none)."""
+    their order, which holds every such cut already, and get none). `groups`: (NE, NR) the
+    exact and relaxed task groups are padded to (task_groups; default this instance's)."""
     m_pad, w_pad, n_pad, r_pad = shape or dual_shape(inst)
     p = np.zeros((m_pad, w_pad))
     units, energy = np.zeros((m_pad, w_pad), np.int32), np.zeros((m_pad, w_pad))
@@ -314,7 +331,13 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None,
     for i, flat in enumerate(slots):
         task_windows[i, : len(flat)] = flat
         task_slots[i, : len(flat)] = True
-    exact = task_slots.sum(axis=1) <= EXACT_WINDOWS
+    exact = task_slots[: inst.num_tasks].sum(axis=1) <= EXACT_WINDOWS
+    ne, nr = groups or task_groups([inst])
+    exact_tasks, exact_real = np.zeros(ne, np.int32), np.zeros(ne, bool)
+    relaxed_tasks, relaxed_real = np.zeros(nr, np.int32), np.zeros(nr, bool)
+    for ids, real, chosen in ((exact_tasks, exact_real, exact), (relaxed_tasks, relaxed_real, ~exact)):
+        picked = np.flatnonzero(chosen)
+        ids[: len(picked)], real[: len(picked)] = picked, True
     e = min(r_pad, EXACT_WINDOWS)
     subsets = np.array(list(itertools.product((0.0, 1.0), repeat=e)))
     profit = np.zeros(n_pad)
@@ -322,7 +345,8 @@ def dual_problem(inst: Instance, shape: tuple[int, int, int, int] | None = None,
     grids = list(grids) if grids is not None else [empty_grid(w_pad)] * inst.num_orbits
     grid = pad_grids(grids + [empty_grid(w_pad)] * (m_pad - len(grids)), *grid_pad)
     flat_p = p.reshape(-1)
-    return DualProblem(profit=profit, task_windows=task_windows, task_slots=task_slots, exact=exact, subsets=subsets,
+    return DualProblem(profit=profit, task_windows=task_windows, task_slots=task_slots, exact_tasks=exact_tasks,
+                       exact_real=exact_real, relaxed_tasks=relaxed_tasks, relaxed_real=relaxed_real, subsets=subsets,
                        a=-np.log1p(-flat_p), log_miss=np.log1p(-flat_p), units=units, memory=memory, energy=energy,
                        slew=slew, valid=valid, follows=follows, sequenced=sequenced, grid=grid, memory_capacity=capacity[0], energy_capacity=capacity[1],
                        busy=busy, busy_capacity=busy_capacity,
@@ -483,16 +507,16 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
     counts in (not the timed kernel's: it prices memory only); `devices` (static): the orbit terms
     are split over that many (over_orbits; M a multiple of it)."""
     m, w = problem.valid.shape
-    lam_t = lam[problem.task_windows]  # [N, R]
-    ex_value, ex_pick = jax.vmap(_exact_task, in_axes=(0, 0, 0, 0, None))(
-        problem.profit, lam_t, problem.log_miss[problem.task_windows], problem.task_slots, problem.subsets)
-    rx_value, rx_pick = jax.vmap(_relaxed_task)(problem.profit, lam_t, problem.a[problem.task_windows], problem.task_slots)
+    # the task terms, each group on its own tasks (an exact task has at most E slots)
     e = problem.subsets.shape[1]
-    ex_pick = jnp.pad(ex_pick, ((0, 0), (0, lam_t.shape[1] - e)))
-    exact = problem.exact
-    tasks = jnp.sum(jnp.where(exact, ex_value, rx_value))
-    pick = jnp.where(exact[:, None], ex_pick, rx_pick) * problem.task_slots
-    owned = jnp.zeros_like(lam).at[problem.task_windows].add(pick)
+    ex, rx = problem.exact_tasks, problem.relaxed_tasks
+    ex_windows, ex_slots = problem.task_windows[ex, :e], problem.task_slots[ex, :e] & problem.exact_real[:, None]
+    ex_value, ex_pick = jax.vmap(_exact_task, in_axes=(0, 0, 0, 0, None))(
+        problem.profit[ex], lam[ex_windows], problem.log_miss[ex_windows], ex_slots, problem.subsets)
+    rx_windows, rx_slots = problem.task_windows[rx], problem.task_slots[rx] & problem.relaxed_real[:, None]
+    rx_value, rx_pick = jax.vmap(_relaxed_task)(problem.profit[rx], lam[rx_windows], problem.a[rx_windows], rx_slots)
+    tasks = jnp.sum(jnp.where(problem.exact_real, ex_value, 0.0)) + jnp.sum(jnp.where(problem.relaxed_real, rx_value, 0.0))
+    owned = jnp.zeros_like(lam).at[ex_windows].add(ex_pick * ex_slots).at[rx_windows].add(rx_pick * rx_slots)
 
     prize = lam.reshape(m, w) - mu[:, None] * problem.memory - nu[:, None] * problem.energy
     prize = prize - jnp.einsum("mq,mqw->mw", xi, problem.busy)
@@ -670,7 +694,8 @@ def _batch(instances: Sequence[Instance], step: float | None = None, share: floa
         grids = [[orbit_grid(o, order, grid[0], shape[1], grid[1], per=per, gaps=g) for o, order, g in zip(i.orbits, window_order(i), gg)]
                  for i, gg in zip(instances, gaps)]
         pad = tuple(max(sizes) for sizes in zip(*(grid_sizes(g) for per in grids for g in per)))
-    problems = [dual_problem(i, shape, labels, pairs=ordered, grids=g, grid_pad=pad) for i, g in zip(instances, grids)]
+    groups = task_groups(instances)
+    problems = [dual_problem(i, shape, labels, pairs=ordered, grids=g, grid_pad=pad, groups=groups) for i, g in zip(instances, grids)]
     arrays = jax.tree.map(lambda *xs: np.stack(xs), *problems)
     spread = (split, replicate(arrays, split)) if split > 1 else None
     return shape, replicate(arrays, 1), kernel, labels, grid and grid[0], spread
@@ -692,9 +717,13 @@ def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[Phase
     """The phases the descent runs in order; `timed`: under a time limit, where an agile batch
     starts with WARM_STEPS knapsack steps before its `iterations` timed ones (without a limit they
     cost more than they save: 15-300, 300 steps, 3.30 % cold against 3.93 % after 100 knapsack
-    steps), which start from TIMED_THETA with a patience from the steps left (budget_patience)."""
+    steps), which start from TIMED_THETA with a patience from the steps left (budget_patience).
+    A knapsack batch (ONERA's) under a time limit takes its patience from the steps its share
+    buys too: ONERA-1000, ~150 steps in a 3 s share, gap 12.3 % with PATIENCE against 8.9 % (7);
+    the sequenced DP keeps PATIENCE (42-120, 130 steps in 3 s: 0.080 % against 0.099 % at 6)."""
     if kernel != "timed" or not timed:
-        return [Phase(kernel, iterations, chunk, START_THETA.get(kernel, 1.0))]
+        patience = None if timed and kernel == "knapsack" else PATIENCE
+        return [Phase(kernel, iterations, chunk, START_THETA.get(kernel, 1.0), patience)]
     return [Phase("knapsack", WARM_STEPS, chunk, START_THETA.get("knapsack", 1.0)),
             Phase("timed", iterations, max(1, chunk // TIMED_CHUNK), TIMED_THETA, None)]
 
@@ -791,7 +820,7 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
     in this process spends its time on steps: the solve pipeline starts it before the search,
     whose cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Returns a
     function that waits for the thread and gives the batch for `lagrangian_bounds(prepared=...)`,
-    with the seconds per step of every phase after the first, timed once more after its compile
+    with the seconds per step of every phase, timed once more after its compile
     (the bound starts a chunk only where it fits its share, and has not timed that phase itself
     yet); None if the warm-up failed: an error is left for the real call to meet."""
     built: list[tuple] = []
@@ -804,10 +833,10 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
                 state = (*_start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
                                        batch.busy_capacity.shape[-1]), jnp.full(len(instances), PATIENCE, jnp.int32))
                 costs = {}
-                for phase, (name, total, size, _, _) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
+                for name, total, size, _, _ in _phases(kernel, iterations, chunk, timed=True):
                     for steps in sorted({min(size, total), total % size} - {0}):
                         jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels))
-                    if phase and total:  # a later phase's cost, for the bound to know before its first chunk
+                    if total:  # each phase's cost, for the bound to know before its first chunk
                         steps = min(size, total)
                         c0 = time.perf_counter()
                         jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels))

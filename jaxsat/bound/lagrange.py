@@ -174,7 +174,8 @@ def budget_patience(steps: float) -> int:
 @chex.dataclass(frozen=True)
 class DualProblem:
     """One instance for the dual. M, W, N: padded orbits, windows per orbit (start order), tasks;
-    R: padded windows per task; windows are numbered flat, k * W + j."""
+    R: padded windows per task; NE, NR: the padded exact and relaxed task groups (task_groups);
+    windows are numbered flat, k * W + j."""
 
     profit: chex.Array  # [N] float64, 0 for padding
     task_windows: chex.Array  # [N, R] int32, flat window of each of the task's slots (0 for padding)
@@ -772,8 +773,8 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
     its measured step costs (else it is built here). `grid_step`: seconds per grid point of
     an agile batch's timed term (default: the finest within GRID_WORK). `labels`: memory labels per
     orbit of a batch with a sequenced orbit (default memory_labels; an unsequenced batch keeps 48).
-    `devices`: the orbit terms are split over that many devices (default every local one; the
-    same bound on any number at fixed iterations)."""
+    `devices`: an agile batch's timed steps are split over that many devices (SPLIT_KERNELS;
+    default every local one; the same bound on any number at fixed iterations)."""
     with jax.enable_x64(True):
         t0 = time.perf_counter()
         shape, batch, kernel, labels, step, spread, *measured = prepared or _batch(

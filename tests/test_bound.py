@@ -519,3 +519,24 @@ def test_a_knapsack_batch_halves_its_step_by_the_steps_its_share_buys(tiny_pairs
     seen.clear()
     lagrange.lagrangian_bounds(fixed, iterations=20, chunk=10, time_limit=1.0)
     assert set(seen) == {lagrange.PATIENCE}
+
+
+def test_exact_task_term_equals_its_enumeration():
+    """A task's exact term (the subsets of its slots as two halves, their misses multiplied) equals
+    the plain enumeration of every subset, and picks one of its real slots only."""
+    import itertools
+
+    from jaxsat.bound.lagrange import _exact_task
+
+    rng = np.random.default_rng(11)
+    with jax.enable_x64(True):
+        for e in (1, 2, 3, 5, 9, 10):
+            subsets = np.array(list(itertools.product((0.0, 1.0), repeat=e)))
+            for _ in range(30):
+                w, lam, p = rng.uniform(0, 10), rng.uniform(-1, 3, e), rng.uniform(0, 0.99, e)
+                slots, log_miss = rng.random(e) < 0.8, np.log1p(-p)
+                value, pick = _exact_task(w, jnp.asarray(lam), jnp.asarray(log_miss), jnp.asarray(slots), jnp.asarray(subsets))
+                plain = max(w * (1 - np.exp(s @ log_miss)) - s @ lam for s in subsets if np.all((s == 0) | slots))
+                s = np.asarray(pick)
+                assert abs(float(value) - plain) <= 1e-9 * max(1.0, abs(plain)), (e, float(value), plain)
+                assert np.all((s == 0) | slots) and abs(w * (1 - np.exp(s @ log_miss)) - s @ lam - plain) <= 1e-9 * max(1.0, abs(plain))

@@ -439,11 +439,20 @@ def _knapsack(prize: chex.Array, units: chex.Array, labels: int) -> tuple[chex.A
 
 
 def _exact_task(w, lam, log_miss, slots, subsets):
-    """(value, [E] 0/1 choice) of max over subsets S of w (1 - prod_S (1 - p)) - sum_S lambda."""
+    """(value, [E] 0/1 choice) of max over subsets S of w (1 - prod_S (1 - p)) - sum_S lambda.
+    `subsets`: every subset of the E slots in product order (the first slot slowest), so subset
+    i * 2^E2 + j is the first E1 slots' subset i beside the last E2 slots' subset j: its chance of
+    missing is the product of the halves', and 2^E1 + 2^E2 exponentials replace 2^E (ONERA-1000's
+    exact tasks: 1024 -> 64 a task)."""
     e = subsets.shape[1]
+    e1 = e - e // 2
+    nb = 2 ** (e - e1)
     lam, log_miss, slots = lam[:e], log_miss[:e], slots[:e]
-    value = w * (1.0 - jnp.exp(subsets @ log_miss)) - subsets @ lam
-    value = jnp.where(jnp.all((subsets == 0) | slots, axis=1), value, -jnp.inf)  # no padded slot
+    halves = ((subsets[::nb, :e1], slice(0, e1)), (subsets[:nb, e1:], slice(e1, e)))
+    (miss_a, cost_a, ok_a), (miss_b, cost_b, ok_b) = (
+        (jnp.exp(h @ log_miss[at]), h @ lam[at], jnp.all((h == 0) | slots[at], axis=1)) for h, at in halves)  # no padded slot
+    value = w * (1.0 - miss_a[:, None] * miss_b[None, :]) - (cost_a[:, None] + cost_b[None, :])
+    value = jnp.where(ok_a[:, None] & ok_b[None, :], value, -jnp.inf).reshape(-1)
     best = jnp.argmax(value)
     return value[best], subsets[best]
 

@@ -30,11 +30,14 @@ def files_of(name: str, work: Path) -> list[Path]:
     return sorted(folder.glob("*.json"))
 
 
-def time_steps(repo: Path, files: list[Path], repeats: int, grid_step: float | None = None) -> float:
+def time_steps(repo: Path, files: list[Path], repeats: int, grid_step: float | None = None, devices: int = 0) -> float:
     """ms per step, measured in a fresh process importing jaxsat from `repo` (`grid_step`: an agile
-    batch's timed term on that grid, as `jaxsat bound --grid-step`)."""
+    batch's timed term on that grid, as `jaxsat bound --grid-step`) with `devices` XLA host devices
+    (0: one per core, as the CLI)."""
     code = f"""
-import sys, time, statistics
+import os, sys, time, statistics
+import jax
+jax.config.update("jax_num_cpu_devices", {devices!r} or len(os.sched_getaffinity(0)))
 sys.path.insert(0, {str(repo)!r})
 from jaxsat.instance import load_instance
 from jaxsat.bound import lagrangian_bounds
@@ -56,14 +59,16 @@ def main() -> None:
                     help="instance files timed one per batch (e.g. ONERA imports: jaxsat import-eosp)")
     ap.add_argument("--repo", type=Path, help="another checkout to time beside this one (the baseline)")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--devices", type=int, default=0, help="XLA host devices (0: one per core, as the CLI)")
     ap.add_argument("--grid-step", type=float, help="an agile batch's grid step in seconds (default: the finest within GRID_WORK)")
     ap.add_argument("--work", type=Path, default=ROOT / "results" / "bound-step")
     a = ap.parse_args()
     batches = [(name, files_of(name, a.work)) for name in [*a.sets, *a.generated]] + [(f.stem, [f]) for f in a.files]
     for name, files in batches:
-        row = {"set": name, "instances": len(files), "grid_step": a.grid_step, "ms_per_step": time_steps(ROOT, files, a.repeats, a.grid_step)}
+        row = {"set": name, "instances": len(files), "grid_step": a.grid_step, "devices": a.devices,
+               "ms_per_step": time_steps(ROOT, files, a.repeats, a.grid_step, a.devices)}
         if a.repo:
-            row["baseline_ms_per_step"] = time_steps(a.repo.resolve(), files, a.repeats, a.grid_step)
+            row["baseline_ms_per_step"] = time_steps(a.repo.resolve(), files, a.repeats, a.grid_step, a.devices)
             row["speedup"] = row["baseline_ms_per_step"] / row["ms_per_step"]
         print(json.dumps(row), flush=True)
 

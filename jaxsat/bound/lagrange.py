@@ -830,7 +830,7 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
     in this process spends its time on steps: the solve pipeline starts it before the search,
     whose cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Returns a
     function that waits for the thread and gives the batch for `lagrangian_bounds(prepared=...)`,
-    with the seconds per step of every phase, timed once more after its compile
+    with the seconds per step of every phase that needs it before it runs, timed once more after its compile
     (the bound starts a chunk only where it fits its share, and has not timed that phase itself
     yet); None if the warm-up failed: an error is left for the real call to meet."""
     built: list[tuple] = []
@@ -843,10 +843,12 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
                 state = (*_start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
                                        batch.busy_capacity.shape[-1]), jnp.full(len(instances), PATIENCE, jnp.int32))
                 costs = {}
-                for name, total, size, _, _ in _phases(kernel, iterations, chunk, timed=True):
+                for phase, (name, total, size, _, patience) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
                     for steps in sorted({min(size, total), total % size} - {0}):
                         jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels))
-                    if total:  # each phase's cost, for the bound to know before its first chunk
+                    # the cost of a later phase (the warm-up leaves room for it) or of one whose
+                    # patience comes from its share, for the bound to know before its first chunk
+                    if total and (phase or patience is None):
                         steps = min(size, total)
                         c0 = time.perf_counter()
                         jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels))

@@ -50,8 +50,8 @@ class Layout:
         copy on every device), once. An argument placed elsewhere is moved on every call: a
         bucket's setup and slew matrices are [K, M, W, W] (830 MB for one ONERA-1000 instance as two
         chains), which cost ~0.45 s a call where the step itself takes 25 ms."""
-        if self.mode == "single":
-            return jax.tree.map(jnp.asarray, tree)
+        if self.mode != "instances":
+            return replicate(tree, self.devices)
         return jax.device_put(tree, NamedSharding(self.mesh, self.batch_spec))
 
 

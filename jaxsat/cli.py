@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from . import interrupt
 from .baselines.exact import EXACT_MODELS
 from .errors import FlagError, InputError, PeerLost
 from .results.folder import RunStatus
@@ -639,7 +640,8 @@ def run() -> None:
     the line is printed and the streams flushed): its temporary files were removed while the
     interrupt unwound, and tearing the interpreter down while XLA still compiles or computes on
     its own threads (the bound's background compile, a dispatched search step) crashed the exit
-    with SIGSEGV instead of 130 on a loaded machine."""
+    with SIGSEGV instead of 130 on a loaded machine. Ctrl-C is never dropped (interrupt.py)."""
+    interrupt.install()
     code = main()
     if code == EXIT_INTERRUPTED:
         for stream in (sys.stdout, sys.stderr):

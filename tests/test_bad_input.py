@@ -247,3 +247,65 @@ def test_too_many_windows_refused_before_solving(tmp_path, capsys, monkeypatch):
     line = _one_line(capsys, str(path), "$.orbits", "at most 8 per orbit")
     assert f"an orbit has {inst.max_windows} windows" in line
     assert not out.exists()
+
+
+# A Ctrl-C that lands inside a garbage-collector callback (JAX runs one on every collection): the
+# callback sends SIGINT to its own process and keeps running Python, so the handler runs inside it.
+_INTERRUPT_IN_A_GC_CALLBACK = """
+import gc, os, signal, sys, time
+from jaxsat import interrupt
+if sys.argv[1] == "jaxsat":
+    interrupt.install()
+fired = []
+def callback(phase, info):
+    if phase == "start" and not fired:
+        fired.append(1)
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100000):  # the pending signal's handler runs in here
+            pass
+gc.callbacks.append(callback)
+try:
+    gc.collect()
+    time.sleep(2.0)
+    print("lost")
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+
+
+def test_ctrl_c_inside_a_gc_callback_is_not_lost():
+    """Python's own handler raises inside the callback, where the exception is printed and dropped
+    (the solve then ran on to its time limit: test_ctrl_c_is_one_line_and_exit_130 timed out so);
+    jaxsat's handler delivers it once the callback has returned."""
+    def run(which):
+        return subprocess.run([sys.executable, "-c", _INTERRUPT_IN_A_GC_CALLBACK, which], capture_output=True, text=True,
+                              timeout=60)
+
+    python, ours = run("python"), run("jaxsat")
+    assert python.stdout.strip() == "lost" and "Exception ignored" in python.stderr, (python.stdout, python.stderr)
+    assert ours.stdout.strip() == "interrupted" and "Exception ignored" not in ours.stderr, (ours.stdout, ours.stderr)
+
+
+def test_in_finalizer_sees_gc_callbacks_and_del_frames():
+    from jaxsat.interrupt import in_finalizer
+
+    frames = {}
+
+    class Finalized:
+        def __del__(self):
+            frames["del"] = in_finalizer(sys._getframe())
+
+    def callback(phase, info):
+        if phase == "start" and "gc" not in frames:
+            frames["gc"] = in_finalizer(sys._getframe())
+
+    import gc
+
+    gc.callbacks.append(callback)
+    try:
+        gc.collect()
+    finally:
+        gc.callbacks.remove(callback)
+    Finalized()
+    assert frames == {"gc": True, "del": True}
+    assert not in_finalizer(sys._getframe())

@@ -3,9 +3,9 @@
 Python's own handler raises KeyboardInterrupt in whatever frame the main thread is running. When
 that frame is a garbage-collector callback or a finalizer (`__del__`), the interpreter prints
 "Exception ignored in ..." and drops the exception: the program runs on as if no key had been
-pressed. JAX registers such a callback (`_xla_gc_callback`) that runs on every collection, so
-under a solve's allocations a Ctrl-C was lost about once in ten tries with a cold compile cache
-(the solve then ran to its time limit). `install` (called by the `jaxsat` program, cli.run)
+pressed. JAX registers such a callback (`_xla_gc_callback`) that runs on every collection: a
+Ctrl-C 6 s into a solve was lost in 2 of 20 tries with a cold compile cache beside a CPU load
+(the solve then ran on to its time limit). `install` (called by the `jaxsat` program, cli.run)
 replaces the handler with one that raises as Python's does, except inside such a frame, where it
 raises nothing and delivers the interrupt again a moment later, once the callback has returned.
 """

@@ -261,7 +261,7 @@ def callback(phase, info):
     if phase == "start" and not fired:
         fired.append(1)
         os.kill(os.getpid(), signal.SIGINT)
-        for _ in range(100000):  # the pending signal's handler runs in here
+        for _ in range(10**6):  # the pending signal's handler runs in here (~30 ms)
             pass
 gc.callbacks.append(callback)
 try:

@@ -489,9 +489,14 @@ def test_orbit_sums_add_in_orbit_order_whatever_the_padding():
 
 def test_a_knapsack_batch_halves_its_step_by_the_steps_its_share_buys(tiny_pairs, monkeypatch):
     """Under a time limit an unsequenced batch (the knapsack term, ONERA's) halves its step after
-    budget_patience of the steps its share buys, from the step cost the warm-up measured: a share
-    that buys 60 steps halves after 3 stalled ones, one that buys thousands after PATIENCE, and
-    without a limit PATIENCE; the sequenced DP keeps PATIENCE under any limit."""
+    budget_patience of the steps its share buys at the cost of its own chunks, set again after each
+    (PATIENCE until one is timed): a share that buys ~70 steps halves after 3 stalled ones, one
+    that buys thousands after PATIENCE, whatever step cost the warm-up measured beside the search
+    (a high one gave ONERA-500 a patience of 3 for 240 steps); without a limit PATIENCE; the
+    sequenced DP keeps PATIENCE under any limit. The clock is a fake one that ticks per reading."""
+    import time
+    import types
+
     from jaxsat.bound import lagrange
 
     insts, _ = tiny_pairs
@@ -500,18 +505,41 @@ def test_a_knapsack_batch_halves_its_step_by_the_steps_its_share_buys(tiny_pairs
     seen = []
     descend = lagrange._descend
 
+    momenta = set()
+
     def spy(*args, **kw):
         seen.append(int(np.asarray(args[10])[0]))  # the patience row
+        momenta.add(kw["momentum"])
         return descend(*args, **kw)
 
     monkeypatch.setattr(lagrange, "_descend", spy)
     prepared = lagrange.compile_in_background(agile, iterations=300, chunk=10)()
-    assert prepared is not None and prepared[2] == "knapsack" and prepared[6]["knapsack"] > 0
-    for cost, want in ((1.0 / 60, lagrange.budget_patience(60)), (1e-6, lagrange.PATIENCE)):
+    assert prepared is not None and prepared[2] == "knapsack"
+    assert momenta == {lagrange.MOMENTUM["knapsack"]} and lagrange.MOMENTUM["knapsack"] > 0  # its own term: a heavy ball
+    # ... where an agile batch's knapsack warm-up keeps plain steps and its timed steps take theirs
+    warm, timed = lagrange._phases("timed", 120, 10, timed=True)
+    assert (warm.kernel, warm.momentum, timed.kernel, timed.momentum) == ("knapsack", 0.0, "timed", lagrange.MOMENTUM["timed"])
+
+    def clock(tick):
+        now = [0.0]
+
+        def perf_counter():
+            now[0] += tick
+            return now[0]
+
+        monkeypatch.setattr(lagrange, "time", types.SimpleNamespace(perf_counter=perf_counter))
+
+    # a chunk of 10 steps reads one tick (so a step costs tick / 10), the bound's start and each
+    # chunk's bookkeeping a few more: a 0.11 s tick in a 1 s share buys ~70 steps by estimate
+    for tick, warm_cost, want in ((0.11, 1e-6, lagrange.budget_patience(70)), (1e-4, 1.0 / 60, lagrange.PATIENCE)):
+        clock(tick)
         seen.clear()
-        lagrange.lagrangian_bounds(agile, iterations=300, chunk=50, time_limit=1.0, prepared=(*prepared[:6], {"knapsack": cost}))
-        assert seen and set(seen) == {want}, (cost, seen)
-    assert lagrange.budget_patience(60) == lagrange.MIN_PATIENCE < lagrange.PATIENCE
+        lagrange.lagrangian_bounds(agile, iterations=300, chunk=10, time_limit=1.0, prepared=(*prepared[:6], {"knapsack": warm_cost}))
+        assert len(seen) >= 2 and seen[0] == lagrange.PATIENCE and set(seen[1:]) == {want}, (tick, seen)
+    assert lagrange.budget_patience(70) == lagrange.MIN_PATIENCE < lagrange.PATIENCE
+    assert lagrange.share_step_patience(300, 10, 0.67, 0.011) == lagrange.budget_patience(70)
+    assert lagrange.share_step_patience(300, 10, 100.0, 1e-3) == lagrange.budget_patience(300)
+    monkeypatch.setattr(lagrange, "time", time)  # the real clock again
     seen.clear()
     lagrange.lagrangian_bounds(agile, iterations=20, chunk=10)
     assert set(seen) == {lagrange.PATIENCE}

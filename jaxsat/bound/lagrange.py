@@ -130,11 +130,17 @@ TIMED_CHUNK = 10
 # step from barely warmed prices did not pay (15-300 at 2 s per instance, 10 knapsack + 1 timed
 # steps: 21 % gap; 20 knapsack steps alone 15.5 %; 30-40 knapsack + 2 timed 9-11 %, over the share).
 TIMED_ROOM = 2
-# The timed steps move along d = g + MOMENTUM * d_before (a heavy ball: the direction carried from
-# step to step and chunk to chunk): 15-300, after 100 knapsack steps, mean gap after 50 / 100 timed
-# steps 5.38 / 4.30 % -> 4.43 / 3.96 % (0.7: 4.67 / 3.90; 0.85: 4.70 / 3.84). The other terms keep
-# plain steps (21-120, 300 steps: 0.68 % either way).
-MOMENTUM = {"timed": 0.5}
+# A batch's own orbit term moves along d = g + MOMENTUM * d_before (a heavy ball: the direction
+# carried from step to step and chunk to chunk). Timed: 15-300, after 100 knapsack steps, mean gap
+# after 50 / 100 timed steps 5.38 / 4.30 % -> 4.43 / 3.96 % (0.7: 4.67 / 3.90; 0.85: 4.70 / 3.84).
+# Knapsack (ONERA's), from the 30 s schedules, gap after 100 / 150 / 250-300 steps, 0 -> 0.5:
+# ONERA-500 7.36 / 5.98 / 4.18 % -> 5.72 / 4.23 / 4.15 % (0.7: 4.78 / 4.29 / 4.13), ONERA-1000
+# (patience 7, its share's) 12.54 / 8.77 / 8.73 -> 9.55 / 8.42 / 8.39, ONERA-250 2.98 / 2.07 (200) /
+# 1.85 -> 2.45 / 1.85 / 1.84 (0.7: 2.14 / 2.05 / 2.05, it stalls); docs/RESULTS.md "A heavy ball for
+# the knapsack". The sequenced DP keeps plain steps (21-120, 300 steps: 0.68 % either way), and so
+# does an agile batch's knapsack warm-up (15-300, a 3 s share from the 10 s schedules: 3.48 % mean
+# with plain steps, 3.79-4.12 % with 0.5).
+MOMENTUM = {"timed": 0.5, "knapsack": 0.5}
 # After the warm-up the timed steps start from a half step and halve it after fewer stalled steps
 # the fewer of them the share buys: the knapsack's prices are near the timed term's optimum, a full
 # step from them rose the bound (15-300, from the 10 s schedules after 200 knapsack steps: 4.92 % ->
@@ -169,6 +175,12 @@ START_THETA = {"ordered": 1.5}
 def budget_patience(steps: float) -> int:
     """The stalled steps after which the step halves, for a phase that has about `steps` steps."""
     return int(np.clip(steps // TIMED_HALVING, MIN_PATIENCE, PATIENCE))
+
+
+def share_step_patience(total: int, ran: int, left: float, cost: float) -> int:
+    """budget_patience of a phase that has run `ran` of its `total` steps and has `left` seconds
+    at `cost` seconds a step."""
+    return budget_patience(min(total, ran + max(left, 0.0) / max(cost, 1e-12)))
 
 
 @chex.dataclass(frozen=True)
@@ -543,12 +555,12 @@ def dual_value(problem: DualProblem, lam: chex.Array, mu: chex.Array, nu: chex.A
 
 
 def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, stall, heading, patience, steps: int,
-                   kernel: str, labels: int, devices: int = 1):
+                   kernel: str, labels: int, devices: int = 1, momentum: float = 0.0):
     """`steps` projected subgradient steps on a [K] batch; returns the new prices, theta, the
-    lowest bound, the steps since it last fell and the heading (the last direction, for MOMENTUM;
-    all carried from chunk to chunk, so the step halves after `patience` [K] stalled steps whatever
-    the chunk size)."""
-    beta = MOMENTUM.get(kernel, 0.0)
+    lowest bound, the steps since it last fell and the heading (the last direction, for a
+    `momentum` > 0, static: d = g + momentum * d_before; all carried from chunk to chunk, so the
+    step halves after `patience` [K] stalled steps whatever the chunk size)."""
+    beta = momentum
 
     def one(problem, lam, mu, nu, xi, target, theta, best, stall, heading, patience):
         def body(_, carry):
@@ -581,18 +593,20 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, 
 
 
 # A module global looked up at call time, so a test can wrap it (chex.assert_max_traces).
-DESCEND_STATIC = ("steps", "kernel", "labels", "devices")  # _descend_steps's compile-time arguments
+DESCEND_STATIC = ("steps", "kernel", "labels", "devices", "momentum")  # _descend_steps's compile-time arguments
 _descend = jax.jit(_descend_steps, static_argnames=DESCEND_STATIC)
 
 
-def _run_chunk(batch: DualProblem, spread: tuple | None, state: tuple, steps: int, kernel: str, labels: int):
-    """`steps` dual steps of `kernel` from `state` (_descend's arguments after the batch): on the
+def _run_chunk(batch: DualProblem, spread: tuple | None, state: tuple, steps: int, kernel: str, labels: int,
+               momentum: float = 0.0):
+    """`steps` dual steps of `kernel` (with `momentum`) from `state` (_descend's arguments after the batch): on the
     batch's copy on every device with the orbit terms split over them where `spread` has one for
     this kernel (_batch), else on one device. The state is placed as the batch is: a chunk's
     results come back so, and a first chunk with its state elsewhere would compile a second
     executable for the next (seconds of a share)."""
     devices, on = spread if spread is not None and kernel in SPLIT_KERNELS else (1, batch)
-    return _descend(on, *replicate(state, devices), steps=steps, kernel=kernel, labels=labels, devices=devices)
+    return _descend(on, *replicate(state, devices), steps=steps, kernel=kernel, labels=labels, devices=devices,
+                    momentum=momentum)
 
 
 @dataclass
@@ -713,14 +727,15 @@ def _batch(instances: Sequence[Instance], step: float | None = None, share: floa
 
 class Phase(NamedTuple):
     """One stretch of the descent: its orbit term, steps, steps per chunk, the step scale it starts
-    from (theta) and the stalled steps after which the scale halves (None: budget_patience of the
-    steps its share buys)."""
+    from (theta), the stalled steps after which the scale halves (None: budget_patience of the
+    steps its share buys) and its heavy ball's weight (MOMENTUM)."""
 
     kernel: str
     steps: int
     chunk: int
     theta: float = 1.0
     patience: int | None = PATIENCE
+    momentum: float = 0.0
 
 
 def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[Phase]:
@@ -733,9 +748,9 @@ def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[Phase
     the sequenced DP keeps PATIENCE (42-120, 130 steps in 3 s: 0.080 % against 0.099 % at 6)."""
     if kernel != "timed" or not timed:
         patience = None if timed and kernel == "knapsack" else PATIENCE
-        return [Phase(kernel, iterations, chunk, START_THETA.get(kernel, 1.0), patience)]
+        return [Phase(kernel, iterations, chunk, START_THETA.get(kernel, 1.0), patience, MOMENTUM.get(kernel, 0.0))]
     return [Phase("knapsack", WARM_STEPS, chunk, START_THETA.get("knapsack", 1.0)),
-            Phase("timed", iterations, max(1, chunk // TIMED_CHUNK), TIMED_THETA, None)]
+            Phase("timed", iterations, max(1, chunk // TIMED_CHUNK), TIMED_THETA, None, MOMENTUM["timed"])]
 
 
 def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int, cuts: int):
@@ -795,14 +810,18 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
         cuts = batch.busy_capacity.shape[-1]
         lam, mu, nu, xi, target, theta, best, stall, heading = _start_state(lam, targets, shape[0], cuts)
         done, term = 0, kernel
-        for phase, (name, total, size, theta0, patience) in enumerate(_phases(kernel, iterations, chunk, time_limit is not None)):
+        for phase, (name, total, size, theta0, patience, momentum) in enumerate(
+                _phases(kernel, iterations, chunk, time_limit is not None)):
             theta = jnp.full_like(theta, theta0)  # each relaxation starts from its own step scale
             if phase:  # ... and its own stall count and heading
                 stall, heading = jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)
-            if patience is None:  # (only under a time limit) from the steps the rest of it buys
-                left = time_limit - (time.perf_counter() - t0)
-                patience = budget_patience(min(total, left / costs[name]) if costs.get(name) else total)
-            halve = jnp.full(theta.shape, patience, jnp.int32)
+            # Under a time limit the patience of a knapsack or timed phase comes from the steps the
+            # rest of its share buys at the cost of this phase's own chunks, set again after each;
+            # until one is timed, PATIENCE. Not from the warm-up's cost: measured beside the
+            # search on the same cores, it was up to 3x a step's (ONERA-500: a patience of 3 for
+            # 240 steps, 184.97 against 182.89 at 10, a 5.1 % gap written for 4.1 %).
+            share_patience = patience is None
+            halve = jnp.full(theta.shape, PATIENCE if share_patience else patience, jnp.int32)
             ran = 0
             while ran < total:
                 steps = min(size, total - ran)
@@ -811,10 +830,15 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
                     break
                 c0 = time.perf_counter()
                 lam, mu, nu, xi, theta, best, stall, heading = jax.block_until_ready(
-                    _run_chunk(batch, spread, (lam, mu, nu, xi, target, theta, best, stall, heading, halve), steps, name, labels))
-                if prepared is not None or ran:  # (unprepared, a phase's first chunk holds its compile)
+                    _run_chunk(batch, spread, (lam, mu, nu, xi, target, theta, best, stall, heading, halve), steps, name, labels,
+                               momentum))
+                timed_chunk = prepared is not None or ran > 0  # (unprepared, a phase's first chunk holds its compile)
+                if timed_chunk:
                     costs[name] = (time.perf_counter() - c0) / steps
                 ran, done, term = ran + steps, done + steps, name
+                if share_patience and timed_chunk:
+                    left = time_limit - (time.perf_counter() - t0)
+                    halve = jnp.full(theta.shape, share_step_patience(total, ran, left, costs[name]), jnp.int32)
         seconds = (time.perf_counter() - t0) / len(instances)
         best_np, lam_np = np.asarray(best), np.asarray(lam)
     return [BoundResult(float(best_np[r]), done, seconds, window_prices(inst, shape, lam_np[r]), labels, term,
@@ -843,15 +867,18 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
                 state = (*_start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
                                        batch.busy_capacity.shape[-1]), jnp.full(len(instances), PATIENCE, jnp.int32))
                 costs = {}
-                for phase, (name, total, size, _, patience) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
+                for phase, (name, total, size, _, patience, momentum) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
                     for steps in sorted({min(size, total), total % size} - {0}):
-                        jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels))
-                    # the cost of a later phase (the warm-up leaves room for it) or of one whose
-                    # patience comes from its share, for the bound to know before its first chunk
+                        jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels, momentum))
+                    # once more, timed: the cost of a later phase, for the bound to know before
+                    # its first chunk whether the warm-up leaves room for it (measured beside the
+                    # search, so high; the bound times each chunk again); and a first run after
+                    # the compile pays a one-off cost that is not the share's (ONERA-500's
+                    # knapsack: 2.4 s for 10 steps, then 12 ms a step)
                     if total and (phase or patience is None):
                         steps = min(size, total)
                         c0 = time.perf_counter()
-                        jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels))
+                        jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels, momentum))
                         costs[name] = (time.perf_counter() - c0) / steps
                 built.append((*prepared, costs))
         except Exception:  # noqa: BLE001 - a warm-up only; the bound itself reports any error

@@ -139,7 +139,7 @@ TIMED_ROOM = 2
 # 1.85 -> 2.45 / 1.85 / 1.84 (0.7: 2.14 / 2.05 / 2.05, it stalls); docs/RESULTS.md "A heavy ball for
 # the knapsack". The sequenced DP keeps plain steps (21-120, 300 steps: 0.68 % either way), and so
 # does an agile batch's knapsack warm-up (15-300, a 3 s share from the 10 s schedules: 3.48 % mean
-# with plain steps, 3.79-4.12 % with 0.5).
+# with plain steps, 3.79-4.12 % with 0.5; 15-500: 10.78 % against 12.10 %).
 MOMENTUM = {"timed": 0.5, "knapsack": 0.5}
 # After the warm-up the timed steps start from a half step and halve it after fewer stalled steps
 # the fewer of them the share buys: the knapsack's prices are near the timed term's optimum, a full

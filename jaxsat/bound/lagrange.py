@@ -854,9 +854,9 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
     in this process spends its time on steps: the solve pipeline starts it before the search,
     whose cores it shares for the compile's ~1-2 s (a cache hit when compiled before). Returns a
     function that waits for the thread and gives the batch for `lagrangian_bounds(prepared=...)`,
-    with the seconds per step of every phase that needs it before it runs, timed once more after its compile
-    (the bound starts a chunk only where it fits its share, and has not timed that phase itself
-    yet); None if the warm-up failed: an error is left for the real call to meet."""
+    with the seconds per step of a later phase (an agile batch's timed steps), timed once more
+    after its compile (the warm-up leaves room for them before the bound has timed one itself);
+    None if the warm-up failed: an error is left for the real call to meet."""
     built: list[tuple] = []
 
     def warm() -> None:
@@ -867,15 +867,14 @@ def compile_in_background(instances: Sequence[Instance], iterations: int, chunk:
                 state = (*_start_state(np.zeros((len(instances), shape[0] * shape[1])), np.zeros(len(instances)), shape[0],
                                        batch.busy_capacity.shape[-1]), jnp.full(len(instances), PATIENCE, jnp.int32))
                 costs = {}
-                for phase, (name, total, size, _, patience, momentum) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
+                for phase, (name, total, size, *_, momentum) in enumerate(_phases(kernel, iterations, chunk, timed=True)):
                     for steps in sorted({min(size, total), total % size} - {0}):
                         jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels, momentum))
                     # once more, timed: the cost of a later phase, for the bound to know before
                     # its first chunk whether the warm-up leaves room for it (measured beside the
-                    # search, so high; the bound times each chunk again); and a first run after
-                    # the compile pays a one-off cost that is not the share's (ONERA-500's
-                    # knapsack: 2.4 s for 10 steps, then 12 ms a step)
-                    if total and (phase or patience is None):
+                    # search, so high: the bound times each of its chunks again and takes its
+                    # patience from those)
+                    if total and phase:
                         steps = min(size, total)
                         c0 = time.perf_counter()
                         jax.block_until_ready(_run_chunk(batch, spread, state, steps, name, labels, momentum))

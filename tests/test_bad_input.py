@@ -252,22 +252,26 @@ def test_too_many_windows_refused_before_solving(tmp_path, capsys, monkeypatch):
 # A Ctrl-C that lands inside a garbage-collector callback (JAX runs one on every collection): the
 # callback sends SIGINT to its own process and keeps running Python, so the handler runs inside it.
 _INTERRUPT_IN_A_GC_CALLBACK = """
-import gc, os, signal, sys, time
+import gc, signal, sys, threading, time
 from jaxsat import interrupt
 if sys.argv[1] == "jaxsat":
     interrupt.install()
 fired = []
 def callback(phase, info):
-    if phase == "start" and not fired:
+    # (a collection another thread runs may call it too: only the main thread's signals itself)
+    if phase == "start" and not fired and threading.current_thread() is threading.main_thread():
         fired.append(1)
-        os.kill(os.getpid(), signal.SIGINT)
-        for _ in range(10**6):  # the pending signal's handler runs in here (~30 ms)
+        signal.raise_signal(signal.SIGINT)  # (to this thread: its C handler has run when this returns)
+        end = time.monotonic() + 0.2
+        while time.monotonic() < end:  # the pending signal's Python handler runs in here
             pass
 gc.callbacks.append(callback)
 try:
-    gc.collect()
+    deadline = time.monotonic() + 20.0
+    while not fired and time.monotonic() < deadline:
+        gc.collect()  # (returns at once, callbacks unrun, while another thread's collection is under way)
     time.sleep(2.0)
-    print("lost")
+    print("lost" if fired else "never fired")
 except KeyboardInterrupt:
     print("interrupted")
 """

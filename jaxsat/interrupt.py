@@ -8,6 +8,7 @@ Ctrl-C 6 s into a solve was lost in 2 of 20 tries with a cold compile cache besi
 (the solve then ran on to its time limit). `install` (called by the `jaxsat` program, cli.run)
 replaces the handler with one that raises as Python's does, except inside such a frame, where it
 raises nothing and delivers the interrupt again a moment later, once the callback has returned.
+A SIGINT ignored from the start (a background command of a script) stays ignored, as in Python.
 """
 
 from __future__ import annotations
@@ -45,7 +46,12 @@ def handler(signum: int, frame: FrameType | None) -> None:
 
 
 def install() -> None:
-    """Use `handler` for SIGINT (main thread only, as signal.signal requires)."""
+    """Use `handler` for SIGINT (main thread only, as signal.signal requires), unless SIGINT was
+    ignored when the process started: a shell without job control starts its background commands
+    so (`jaxsat solve ... &` in a script), and Python then keeps ignoring it, so that a Ctrl-C
+    meant for the foreground does not stop them. jaxsat keeps that too."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        return
     signal.signal(signal.SIGINT, handler)
 
 

@@ -220,11 +220,24 @@ def test_killed_batch_rerun_completes(tmp_path, tiny_instances):
         assert subprocess.run(check + [str(f), str(out / f"{name}.schedule.json")], capture_output=True).returncode == 0
 
 
+# Runs argv[2:] with SIGINT set to signal.<argv[1]> first (exec keeps SIG_DFL and SIG_IGN, the
+# pid stays). A test run started in the background of a script (a shell without job control) hands
+# its children SIGINT ignored, which Python and jaxsat then keep ignoring; a foreground command
+# starts with SIG_DFL. (Not preexec_fn: a fork of this multithreaded process, JAX warns, may deadlock.)
+_WITH_SIGINT = "import os, signal, sys; signal.signal(signal.SIGINT, getattr(signal, sys.argv[1])); os.execv(sys.argv[2], sys.argv[2:])"
+
+
+def _with_sigint(disposition: str, argv: list[str]) -> list[str]:
+    """argv, started with SIGINT at `disposition` ("SIG_DFL": as in a terminal, or "SIG_IGN")."""
+    return [sys.executable, "-c", _WITH_SIGINT, disposition, *argv]
+
+
 def test_ctrl_c_is_one_line_and_exit_130(tmp_path, tiny_instances):
     files = [write_instance(tmp_path / f"{inst.name}.json", inst) for inst in tiny_instances[:4]]
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "jaxsat", "solve", *map(str, files), "--out", str(out),
-                             "--time-limit", "60", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(_with_sigint("SIG_DFL", [sys.executable, "-m", "jaxsat", "solve", *map(str, files), "--out", str(out),
+                                                     "--time-limit", "60", "--quiet"]),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(6.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
@@ -282,12 +295,28 @@ def test_ctrl_c_inside_a_gc_callback_is_not_lost():
     (the solve then ran on to its time limit: test_ctrl_c_is_one_line_and_exit_130 timed out so);
     jaxsat's handler delivers it once the callback has returned."""
     def run(which):
-        return subprocess.run([sys.executable, "-c", _INTERRUPT_IN_A_GC_CALLBACK, which], capture_output=True, text=True,
-                              timeout=60)
+        return subprocess.run(_with_sigint("SIG_DFL", [sys.executable, "-c", _INTERRUPT_IN_A_GC_CALLBACK, which]),
+                              capture_output=True, text=True, timeout=60)
 
     python, ours = run("python"), run("jaxsat")
     assert python.stdout.strip() == "lost" and "Exception ignored" in python.stderr, (python.stdout, python.stderr)
     assert ours.stdout.strip() == "interrupted" and "Exception ignored" not in ours.stderr, (ours.stdout, ours.stderr)
+
+
+def test_an_ignored_ctrl_c_stays_ignored():
+    """A process started with SIGINT ignored (a script's background command) keeps ignoring it
+    under jaxsat's handler, as Python does; one started with the default gets the handler.
+    (CI at 76816dd and c135a35, started so, failed the test above: Python's own handler was never
+    installed in its child.)"""
+    code = ("import signal; from jaxsat import interrupt; interrupt.install(); h = signal.getsignal(signal.SIGINT); "
+            "print('ignored' if h is signal.SIG_IGN else h.__name__)")
+
+    def started_with(disposition):
+        done = subprocess.run(_with_sigint(disposition, [sys.executable, "-c", code]), capture_output=True, text=True, timeout=60)
+        return done.stdout.strip()
+
+    assert started_with("SIG_IGN") == "ignored"
+    assert started_with("SIG_DFL") == "handler"
 
 
 def test_in_finalizer_sees_gc_callbacks_and_del_frames():

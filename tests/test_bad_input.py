@@ -241,7 +241,7 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path, tiny_instances):
     time.sleep(6.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    assert proc.returncode == 130, (proc.returncode, err)  # (a rare -11, SIGSEGV, seen in CI: what had it printed?)
     lines = [line for line in err.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("jaxsat: interrupted;"), err
     assert not list(out.glob("*.schedule.json")) and not list(out.glob(".*"))

@@ -13,6 +13,7 @@ import argparse
 import json
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -321,7 +322,10 @@ def check_flags(args: argparse.Namespace) -> None:
             raise FlagError(f"jaxsat {args.command}", flag_name(key), str(e)) from None
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, on_interrupt: Callable[[int], None] | None = None) -> int:
+    """Run one command; its exit code. `on_interrupt(code)`, if given, is called after the
+    interrupted run's line is printed, while the interrupt's frames are still alive (`run`
+    leaves the process there)."""
     args = build_parser().parse_args(argv)
     status = RunStatus()
     if args.command in ("solve", "replan", "day", "bench", "experiment") and not args.no_cache:
@@ -344,6 +348,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_PEER_LOST
     except KeyboardInterrupt:
         print(f"\njaxsat: interrupted; {status.note}", file=sys.stderr)
+        if on_interrupt is not None:
+            on_interrupt(EXIT_INTERRUPTED)
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # `jaxsat ... | head`: what was written stays written
         _drop_stdout()
@@ -637,20 +643,24 @@ COMMANDS = {"solve": cmd_solve, "check": cmd_check, "generate": cmd_generate, "b
 
 def run() -> None:
     """The `jaxsat` program: `main`, then exit. An interrupted run leaves at once (`os._exit`, once
-    the line is printed and the streams flushed): its temporary files were removed while the
-    interrupt unwound, and tearing the interpreter down while XLA still compiles or computes on
-    its own threads (the bound's background compile, a dispatched search step) crashed the exit
-    with SIGSEGV instead of 130 on a loaded machine. Ctrl-C is never dropped (interrupt.py)."""
+    its line is printed and the streams flushed, from inside `main`'s handler): its temporary
+    files were removed while the interrupt unwound, and neither the interpreter's teardown nor
+    even the release of the interrupted frames may run while XLA still traces, compiles or
+    computes on its own threads (the bound's background compile, a dispatched search step):
+    releasing them crashed the exit with SIGSEGV instead of 130, about one run in ten beside a CPU
+    load, with the background compile tracing (tests/test_bad_input.py). Ctrl-C is never dropped
+    (interrupt.py)."""
     interrupt.install()
-    code = main()
-    if code == EXIT_INTERRUPTED:
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(code)
-    sys.exit(code)
+    sys.exit(main(on_interrupt=_leave_now))
+
+
+def _leave_now(code: int) -> None:
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 __all__ = ["COMMANDS", "EXIT_BAD_INPUT", "EXIT_INTERRUPTED", "build_parser", "main", "run"]

@@ -237,7 +237,8 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path, tiny_instances):
     out = tmp_path / "out"
     proc = subprocess.Popen(_with_sigint("SIG_DFL", [sys.executable, "-m", "jaxsat", "solve", *map(str, files), "--out", str(out),
                                                      "--time-limit", "60", "--quiet"]),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONFAULTHANDLER": "1"})  # a crash prints every thread's stack
     time.sleep(6.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

@@ -242,7 +242,7 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path, tiny_instances):
     time.sleep(6.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, (proc.returncode, err)  # (a rare -11, SIGSEGV, seen in CI: what had it printed?)
+    assert proc.returncode == 130, (proc.returncode, err)  # (-11, SIGSEGV, in ~1 run of 5 beside a load before cli._leave_now)
     lines = [line for line in err.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("jaxsat: interrupted;"), err
     assert not list(out.glob("*.schedule.json")) and not list(out.glob(".*"))
@@ -266,14 +266,13 @@ def test_too_many_windows_refused_before_solving(tmp_path, capsys, monkeypatch):
 # A Ctrl-C that lands inside a garbage-collector callback (JAX runs one on every collection): the
 # callback sends SIGINT to its own process and keeps running Python, so the handler runs inside it.
 _INTERRUPT_IN_A_GC_CALLBACK = """
-import gc, signal, sys, threading, time
+import gc, signal, sys, time
 from jaxsat import interrupt
 if sys.argv[1] == "jaxsat":
     interrupt.install()
 fired = []
 def callback(phase, info):
-    # (a collection another thread runs may call it too: only the main thread's signals itself)
-    if phase == "start" and not fired and threading.current_thread() is threading.main_thread():
+    if phase == "start" and not fired:
         fired.append(1)
         signal.raise_signal(signal.SIGINT)  # (to this thread: its C handler has run when this returns)
         end = time.monotonic() + 0.2
@@ -281,9 +280,7 @@ def callback(phase, info):
             pass
 gc.callbacks.append(callback)
 try:
-    deadline = time.monotonic() + 20.0
-    while not fired and time.monotonic() < deadline:
-        gc.collect()  # (returns at once, callbacks unrun, while another thread's collection is under way)
+    gc.collect()
     time.sleep(2.0)
     print("lost" if fired else "never fired")
 except KeyboardInterrupt:

@@ -560,14 +560,13 @@ def _descend_steps(problems: DualProblem, lam, mu, nu, xi, target, theta, best, 
     lowest bound, the steps since it last fell and the heading (the last direction, for a
     `momentum` > 0, static: d = g + momentum * d_before; all carried from chunk to chunk, so the
     step halves after `patience` [K] stalled steps whatever the chunk size)."""
-    beta = momentum
 
     def one(problem, lam, mu, nu, xi, target, theta, best, stall, heading, patience):
         def body(_, carry):
             lam, mu, nu, xi, theta, best, stall, heading = carry
             value, g_lam, g_mu, g_nu, g_xi = dual_value(problem, lam, mu, nu, xi, kernel, labels, devices)
-            if beta:
-                g_lam, g_mu, g_nu, g_xi = (g + beta * d for g, d in zip((g_lam, g_mu, g_nu, g_xi), heading))
+            if momentum:
+                g_lam, g_mu, g_nu, g_xi = (g + momentum * d for g, d in zip((g_lam, g_mu, g_nu, g_xi), heading))
                 heading = (g_lam, g_mu, g_nu, g_xi)
             improved = value < best - max(MIN_GAIN, 1e-9) * jnp.maximum(1.0, jnp.abs(best))
             best = jnp.minimum(best, value)

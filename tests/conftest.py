@@ -1,5 +1,6 @@
 import json
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -16,8 +17,12 @@ from reference import random_tiny_instance  # noqa: E402
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
-# Commands run in-process enable JAX's persistent cache: keep it out of the user's home.
-os.environ.setdefault("JAXSAT_CACHE_DIR", tempfile.mkdtemp(prefix="jaxsat-test-cache-"))
+# Commands run in-process enable JAX's persistent cache: keep it out of the user's home, in a
+# folder of this run that the run removes at its end (pytest_unconfigure; ~50 MB a run, which
+# piled up in /tmp). xdist's workers inherit the variable, so they share the controller's folder.
+OWN_CACHE = None if "JAXSAT_CACHE_DIR" in os.environ else tempfile.mkdtemp(prefix="jaxsat-test-cache-")
+if OWN_CACHE is not None:
+    os.environ["JAXSAT_CACHE_DIR"] = OWN_CACHE
 
 # Start JAX's backend now, with its one CPU device: in-process CLI calls then keep that device
 # count whatever test runs first (multi-device runs are subprocesses: tests/test_parallel.py).
@@ -60,3 +65,10 @@ FILE_SECONDS = {
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: i for i, name in enumerate(sorted(FILE_SECONDS, key=FILE_SECONDS.get, reverse=True))}
     items.sort(key=lambda item: rank.get(Path(str(item.fspath)).name, len(rank)))  # stable: file order kept
+
+
+def pytest_unconfigure(config):
+    """The compile cache goes with the process that made it (xdist's controller, or a worker
+    started without one)."""
+    if OWN_CACHE is not None:
+        shutil.rmtree(OWN_CACHE, ignore_errors=True)

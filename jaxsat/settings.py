@@ -124,8 +124,8 @@ class Settings:
     # responses leave the ascent more sweeps and restarts.
     bound_iterations: int = _setting(300, Rule(int, minimum=0, help=(
         "price iterations of the Lagrangian upper bound written with every schedule (its gap 1 - value / bound); "
-        "0: no bound. With --time-limit the bound gets 10 %% of it, and an agile batch's knapsack warm-up "
-        "(up to 200 steps) comes on top of these")))
+        "0: no bound. With --time-limit the bound gets 10 %% of it and runs on while that lasts (up to 10 times "
+        "these steps), and an agile batch's knapsack warm-up (up to 200 steps) comes on top")))
     improve_simulations: int = _setting(1, Rule(int, minimum=1, help="simulations of each one-orbit search in the ascent (its tree capacity)"))
     improve_batch_rollouts: int = _setting(128, Rule(int, minimum=1, help="rollouts per expansion in the one-orbit searches"))
     improve_sweeps: int = _setting(8, Rule(int, minimum=0, help="most ascent sweeps without --time-limit (with it: until the time is spent)"))

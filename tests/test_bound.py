@@ -135,12 +135,14 @@ def test_timed_bound_under_a_limit_warms_up_on_the_knapsack_and_compiles_once(ti
     insts, optima = tiny_pairs
     pick = [r for r in range(0, len(insts), 2) if not lagrange.any_sequenced([insts[r]])][:6]
     batch = [insts[r] for r in pick]
-    prepared = lagrange.compile_in_background(batch, iterations=120, chunk=10)()
+    prepared = lagrange.compile_in_background(batch, iterations=12, chunk=10)()
     assert prepared is not None and traced._cache_size() == 2
-    results = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=1e9, prepared=prepared)
+    results = lagrange.lagrangian_bounds(batch, iterations=12, chunk=10, time_limit=1e9, prepared=prepared)
     assert traced._cache_size() == 2
-    # the WARM_STEPS knapsack steps come on top of the 120 timed ones
-    assert all(r.iterations == lagrange.WARM_STEPS + 120 and r.orbit_term == "timed" and r.grid_step == 0.25 for r in results)
+    # the WARM_STEPS knapsack steps come on top of the timed ones, which run on past their 12 while
+    # the share lasts, up to RUN_ON times them
+    want = lagrange.WARM_STEPS + lagrange.RUN_ON * 12
+    assert all(r.iterations == want and r.orbit_term == "timed" and r.grid_step == 0.25 for r in results)
     assert all(r.bound >= v - 1e-9 for r, v in zip(results, optima[pick]))
 
 
@@ -157,8 +159,9 @@ def test_a_time_limited_bound_starts_no_chunk_its_share_cannot_hold(tiny_pairs):
     assert prepared is not None and prepared[2] == "timed" and prepared[6]["timed"] > 0
     slow = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:6], {"timed": 1e3}))
     assert all(r.orbit_term == "knapsack" and r.iterations == lagrange.WARM_STEPS for r in slow)
-    cheap = lagrange.lagrangian_bounds(batch, iterations=120, chunk=10, time_limit=60.0, prepared=(*prepared[:6], {"timed": 0.0}))
-    assert all(r.orbit_term == "timed" and r.iterations == lagrange.WARM_STEPS + 120 for r in cheap)  # the warm-up on top
+    cheap = lagrange.lagrangian_bounds(batch, iterations=12, chunk=10, time_limit=60.0, prepared=(*prepared[:6], {"timed": 0.0}))
+    # the warm-up on top, and the timed steps run on while the share lasts
+    assert all(r.orbit_term == "timed" and r.iterations == lagrange.WARM_STEPS + lagrange.RUN_ON * 12 for r in cheap)
     assert all(c.bound <= s.bound + 1e-9 for c, s in zip(cheap, slow))
 
 
@@ -491,9 +494,10 @@ def test_a_knapsack_batch_halves_its_step_by_the_steps_its_share_buys(tiny_pairs
     """Under a time limit an unsequenced batch (the knapsack term, ONERA's) halves its step after
     budget_patience of the steps its share buys at the cost of its own chunks, set again after each
     (PATIENCE until one is timed): a share that buys ~70 steps halves after 3 stalled ones, one
-    that buys thousands after PATIENCE, whatever step cost the warm-up measured beside the search
-    (a high one gave ONERA-500 a patience of 3 for 240 steps); without a limit PATIENCE; the
-    sequenced DP keeps PATIENCE under any limit. The clock is a fake one that ticks per reading."""
+    that buys thousands after a 20th of the most it may run, whatever step cost the warm-up
+    measured beside the search (a high one gave ONERA-500 a patience of 3 for 240 steps); without
+    a limit, a 20th of its iterations. The sequenced DP takes the same rule under a limit, never
+    below PATIENCE, and PATIENCE without one. The clock is a fake one that ticks per reading."""
     import time
     import types
 
@@ -531,21 +535,35 @@ def test_a_knapsack_batch_halves_its_step_by_the_steps_its_share_buys(tiny_pairs
 
     # a chunk of 10 steps reads one tick (so a step costs tick / 10), the bound's start and each
     # chunk's bookkeeping a few more: a 0.11 s tick in a 1 s share buys ~70 steps by estimate
-    for tick, warm_cost, want in ((0.11, 1e-6, lagrange.budget_patience(70)), (1e-4, 1.0 / 60, lagrange.PATIENCE)):
+    # (thousands: the most its phase may run, RUN_ON times its 300 steps; the knapsack's is uncapped)
+    many = lagrange.budget_patience(lagrange.RUN_ON * 300, "knapsack")
+    assert many > lagrange.PATIENCE
+    for tick, warm_cost, want in ((0.11, 1e-6, lagrange.budget_patience(70)), (1e-4, 1.0 / 60, many)):
         clock(tick)
         seen.clear()
         lagrange.lagrangian_bounds(agile, iterations=300, chunk=10, time_limit=1.0, prepared=(*prepared[:6], {"knapsack": warm_cost}))
         assert len(seen) >= 2 and seen[0] == lagrange.PATIENCE and set(seen[1:]) == {want}, (tick, seen)
     assert lagrange.budget_patience(70) == lagrange.MIN_PATIENCE < lagrange.PATIENCE
     assert lagrange.share_step_patience(300, 10, 0.67, 0.011) == lagrange.budget_patience(70)
-    assert lagrange.share_step_patience(300, 10, 100.0, 1e-3) == lagrange.budget_patience(300)
+    assert lagrange.share_step_patience(300, 10, 100.0, 1e-3) == lagrange.budget_patience(300) == lagrange.PATIENCE
+    assert lagrange.share_step_patience(300, 10, 100.0, 1e-3, "knapsack") == 300 // lagrange.TIMED_HALVING
+    # the sequenced DP under a limit: at least PATIENCE, more where its share buys more steps (its
+    # first two chunks run at PATIENCE: unprepared, the first holds the compile and is not timed)
+    fixed = insts[1:8:2]
+    assert lagrange.budget_patience(lagrange.RUN_ON * 20, "ordered") == lagrange.PATIENCE
+    for iterations in (20, 100):
+        clock(1e-4)
+        seen.clear()
+        lagrange.lagrangian_bounds(fixed, iterations=iterations, chunk=10, time_limit=1.0)
+        want = lagrange.budget_patience(lagrange.RUN_ON * iterations, "ordered")
+        assert seen[:2] == [lagrange.PATIENCE] * 2 and set(seen[2:]) == {want}, (iterations, seen)
+    assert want > lagrange.PATIENCE
     monkeypatch.setattr(lagrange, "time", time)  # the real clock again
     seen.clear()
-    lagrange.lagrangian_bounds(agile, iterations=20, chunk=10)
-    assert set(seen) == {lagrange.PATIENCE}
-    fixed = insts[1:8:2]
+    lagrange.lagrangian_bounds(agile, iterations=100, chunk=10)  # without a limit: from its iterations, uncapped too
+    assert set(seen) == {lagrange.budget_patience(100, "knapsack")}
     seen.clear()
-    lagrange.lagrangian_bounds(fixed, iterations=20, chunk=10, time_limit=1.0)
+    lagrange.lagrangian_bounds(fixed, iterations=20, chunk=10)  # ... and the sequenced DP's PATIENCE
     assert set(seen) == {lagrange.PATIENCE}
 
 

@@ -135,7 +135,7 @@ def test_bound_on_two_devices_equals_one():
             two = lagrange._batch(agile, devices=2)
         assert two[2] == "timed" and two[0][0] == 4 and two[5][0] == 2
         assert lagrange._batch(fixed, devices=2)[5] is None  # the ordered DP stays on one device
-        for batch, kw in ((agile, dict(iterations=60)), (agile, dict(iterations=20, chunk=10, time_limit=1e6)),
+        for batch, kw in ((agile, dict(iterations=60)), (agile, dict(iterations=2, chunk=10, time_limit=1e6)),
                           (fixed, dict(iterations=60))):
             one = [r.bound for r in lagrange.lagrangian_bounds(batch, devices=1, **kw)]
             two = [r.bound for r in lagrange.lagrangian_bounds(batch, devices=2, **kw)]

@@ -170,17 +170,34 @@ SPLIT_KERNELS = ("timed",)
 # %). The knapsack keeps 1 (ONERA-500 in 3 s: 3.97 % against 4.04 % at 1.5; 15-300's warm-up:
 # 4.05 against 4.09 %).
 START_THETA = {"ordered": 1.5}
+# budget_patience's range (None: no upper end) by orbit term. The timed term's is MIN_PATIENCE
+# to PATIENCE (above). The knapsack's and, under a time limit, the sequenced DP's have no upper
+# end: with PATIENCE as the most, a long share shrank the step to nothing and the rest of the
+# share changed nothing. ONERA-500's knapsack from greedy, aimed at 175.5: 182.849 at 220, 300,
+# 450 and 600 steps; uncapped 182.797 / 182.760 / 182.689 at 300 / 450 / 600 (patience 15 / 22 /
+# 30); at 300 steps ONERA-250 92.723 -> 92.717, ONERA-1000 324.242 -> 324.149; within 200 steps
+# nothing changes. The sequenced DP keeps PATIENCE as its least (its tuning for shares of <= 200
+# steps, _phases); 9-40 from its 10 s schedules in a 10 s share, ~590 steps: mean gap 0.521 %
+# (patience 10, the same as after 300 steps) -> 0.477 %.
+PATIENCE_RANGE = {"timed": (MIN_PATIENCE, PATIENCE), "knapsack": (MIN_PATIENCE, None), "ordered": (PATIENCE, None)}
+# Under a time limit the last phase runs on past its `iterations` while the bound's share lasts,
+# up to RUN_ON times them: the share is the bound's whatever it does (the search has already
+# stopped), and a bound that stopped at 300 steps left the rest of it idle (9-40 at 10 s per
+# instance: 300 steps in 0.46 s of a 1 s share; ONERA-1000 at 120 s: 300 steps of a 12 s share).
+RUN_ON = 10
 
 
-def budget_patience(steps: float) -> int:
-    """The stalled steps after which the step halves, for a phase that has about `steps` steps."""
-    return int(np.clip(steps // TIMED_HALVING, MIN_PATIENCE, PATIENCE))
+def budget_patience(steps: float, kernel: str = "timed") -> int:
+    """The stalled steps after which the step halves, for a phase of `kernel`'s steps that has
+    about `steps` of them: a TIMED_HALVING-th of them, within PATIENCE_RANGE[kernel]."""
+    low, high = PATIENCE_RANGE[kernel]
+    return int(np.clip(steps // TIMED_HALVING, low, np.inf if high is None else high))
 
 
-def share_step_patience(total: int, ran: int, left: float, cost: float) -> int:
-    """budget_patience of a phase that has run `ran` of its `total` steps and has `left` seconds
-    at `cost` seconds a step."""
-    return budget_patience(min(total, ran + max(left, 0.0) / max(cost, 1e-12)))
+def share_step_patience(total: int, ran: int, left: float, cost: float, kernel: str = "timed") -> int:
+    """budget_patience of a `kernel` phase that has run `ran` of its `total` steps and has `left`
+    seconds at `cost` seconds a step."""
+    return budget_patience(min(total, ran + max(left, 0.0) / max(cost, 1e-12)), kernel)
 
 
 @chex.dataclass(frozen=True)
@@ -744,9 +761,11 @@ def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[Phase
     steps), which start from TIMED_THETA with a patience from the steps left (budget_patience).
     A knapsack batch (ONERA's) under a time limit takes its patience from the steps its share
     buys too: ONERA-1000, ~150 steps in a 3 s share, gap 12.3 % with PATIENCE against 8.9 % (7);
-    the sequenced DP keeps PATIENCE (42-120, 130 steps in 3 s: 0.080 % against 0.099 % at 6)."""
+    without a limit, from its `iterations` (PATIENCE_RANGE). The sequenced DP under a limit takes
+    its patience from its share too, at least PATIENCE (42-120, 130 steps in 3 s: 0.080 % against
+    0.099 % at 6), and PATIENCE without one."""
     if kernel != "timed" or not timed:
-        patience = None if timed and kernel == "knapsack" else PATIENCE
+        patience = None if timed else budget_patience(iterations, kernel) if kernel == "knapsack" else PATIENCE
         return [Phase(kernel, iterations, chunk, START_THETA.get(kernel, 1.0), patience, MOMENTUM.get(kernel, 0.0))]
     return [Phase("knapsack", WARM_STEPS, chunk, START_THETA.get("knapsack", 1.0)),
             Phase("timed", iterations, max(1, chunk // TIMED_CHUNK), TIMED_THETA, None, MOMENTUM["timed"])]
@@ -809,13 +828,15 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
         cuts = batch.busy_capacity.shape[-1]
         lam, mu, nu, xi, target, theta, best, stall, heading = _start_state(lam, targets, shape[0], cuts)
         done, term = 0, kernel
-        for phase, (name, total, size, theta0, patience, momentum) in enumerate(
-                _phases(kernel, iterations, chunk, time_limit is not None)):
+        phases = _phases(kernel, iterations, chunk, time_limit is not None)
+        for phase, (name, total, size, theta0, patience, momentum) in enumerate(phases):
+            if time_limit is not None and phase == len(phases) - 1:
+                total *= RUN_ON  # (the last phase runs on while the share lasts)
             theta = jnp.full_like(theta, theta0)  # each relaxation starts from its own step scale
             if phase:  # ... and its own stall count and heading
                 stall, heading = jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)
-            # Under a time limit the patience of a knapsack or timed phase comes from the steps the
-            # rest of its share buys at the cost of this phase's own chunks, set again after each;
+            # Under a time limit the patience of the last phase comes from the steps the rest of
+            # its share buys (budget_patience, by its term) at the cost of this phase's own chunks, set again after each;
             # until one is timed, PATIENCE. Not from the warm-up's cost: measured beside the
             # search on the same cores, it was up to 3x a step's (ONERA-500: a patience of 3 for
             # 240 steps, 184.97 against 182.89 at 10, a 5.1 % gap written for 4.1 %).
@@ -837,7 +858,7 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
                 ran, done, term = ran + steps, done + steps, name
                 if share_patience and timed_chunk:
                     left = time_limit - (time.perf_counter() - t0)
-                    halve = jnp.full(theta.shape, share_step_patience(total, ran, left, costs[name]), jnp.int32)
+                    halve = jnp.full(theta.shape, share_step_patience(total, ran, left, costs[name], name), jnp.int32)
         seconds = (time.perf_counter() - t0) / len(instances)
         best_np, lam_np = np.asarray(best), np.asarray(lam)
     return [BoundResult(float(best_np[r]), done, seconds, window_prices(inst, shape, lam_np[r]), labels, term,

@@ -177,8 +177,8 @@ START_THETA = {"ordered": 1.5}
 # 450 and 600 steps; uncapped 182.797 / 182.760 / 182.689 at 300 / 450 / 600 (patience 15 / 22 /
 # 30); at 300 steps ONERA-250 92.723 -> 92.717, ONERA-1000 324.242 -> 324.149; within 200 steps
 # nothing changes. The sequenced DP keeps PATIENCE as its least (its tuning for shares of <= 200
-# steps, _phases); 9-40 from its 10 s schedules in a 10 s share, ~590 steps: mean gap 0.521 %
-# (patience 10, the same as after 300 steps) -> 0.477 %.
+# steps, _phases); 9-40 from its 10 s schedules in a 10 s share, ~670 steps: mean gap 0.521 %
+# (patience 10: the same as after 300 steps) -> 0.474 % (docs/RESULTS.md "The bound uses its whole share").
 PATIENCE_RANGE = {"timed": (MIN_PATIENCE, PATIENCE), "knapsack": (MIN_PATIENCE, None), "ordered": (PATIENCE, None)}
 # Under a time limit the last phase runs on past its `iterations` while the bound's share lasts,
 # up to RUN_ON times them: the share is the bound's whatever it does (the search has already
@@ -836,10 +836,11 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
             if phase:  # ... and its own stall count and heading
                 stall, heading = jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)
             # Under a time limit the patience of the last phase comes from the steps the rest of
-            # its share buys (budget_patience, by its term) at the cost of this phase's own chunks, set again after each;
-            # until one is timed, PATIENCE. Not from the warm-up's cost: measured beside the
-            # search on the same cores, it was up to 3x a step's (ONERA-500: a patience of 3 for
-            # 240 steps, 184.97 against 182.89 at 10, a 5.1 % gap written for 4.1 %).
+            # its share buys (budget_patience, by its term) at the cost of this phase's own
+            # chunks, set again after each; until one is timed, PATIENCE. Not from the warm-up's
+            # cost: measured beside the search on the same cores, it was up to 3x a step's
+            # (ONERA-500: a patience of 3 for 240 steps, 184.97 against 182.89 at 10, a 5.1 % gap
+            # written for 4.1 %).
             share_patience = patience is None
             halve = jnp.full(theta.shape, PATIENCE if share_patience else patience, jnp.int32)
             ran = 0

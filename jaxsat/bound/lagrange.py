@@ -755,7 +755,8 @@ class Phase(NamedTuple):
 
 
 def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[Phase]:
-    """The phases the descent runs in order; `timed`: under a time limit, where an agile batch
+    """The phases the descent runs in order; `timed`: under a time limit, where the last phase may
+    run RUN_ON times its `iterations` (as long as the share lasts), and where an agile batch
     starts with WARM_STEPS knapsack steps before its `iterations` timed ones (without a limit they
     cost more than they save: 15-300, 300 steps, 3.30 % cold against 3.93 % after 100 knapsack
     steps), which start from TIMED_THETA with a patience from the steps left (budget_patience).
@@ -764,11 +765,12 @@ def _phases(kernel: str, iterations: int, chunk: int, timed: bool) -> list[Phase
     without a limit, from its `iterations` (PATIENCE_RANGE). The sequenced DP under a limit takes
     its patience from its share too, at least PATIENCE (42-120, 130 steps in 3 s: 0.080 % against
     0.099 % at 6), and PATIENCE without one."""
+    last = RUN_ON * iterations if timed else iterations  # under a limit it runs on while the share lasts
     if kernel != "timed" or not timed:
         patience = None if timed else budget_patience(iterations, kernel) if kernel == "knapsack" else PATIENCE
-        return [Phase(kernel, iterations, chunk, START_THETA.get(kernel, 1.0), patience, MOMENTUM.get(kernel, 0.0))]
+        return [Phase(kernel, last, chunk, START_THETA.get(kernel, 1.0), patience, MOMENTUM.get(kernel, 0.0))]
     return [Phase("knapsack", WARM_STEPS, chunk, START_THETA.get("knapsack", 1.0)),
-            Phase("timed", iterations, max(1, chunk // TIMED_CHUNK), TIMED_THETA, None, MOMENTUM["timed"])]
+            Phase("timed", last, max(1, chunk // TIMED_CHUNK), TIMED_THETA, None, MOMENTUM["timed"])]
 
 
 def _start_state(lam: np.ndarray, targets: np.ndarray, m_pad: int, cuts: int):
@@ -828,10 +830,8 @@ def lagrangian_bounds(instances: Sequence[Instance], targets: Sequence[float] | 
         cuts = batch.busy_capacity.shape[-1]
         lam, mu, nu, xi, target, theta, best, stall, heading = _start_state(lam, targets, shape[0], cuts)
         done, term = 0, kernel
-        phases = _phases(kernel, iterations, chunk, time_limit is not None)
-        for phase, (name, total, size, theta0, patience, momentum) in enumerate(phases):
-            if time_limit is not None and phase == len(phases) - 1:
-                total *= RUN_ON  # (the last phase runs on while the share lasts)
+        for phase, (name, total, size, theta0, patience, momentum) in enumerate(
+                _phases(kernel, iterations, chunk, time_limit is not None)):
             theta = jnp.full_like(theta, theta0)  # each relaxation starts from its own step scale
             if phase:  # ... and its own stall count and heading
                 stall, heading = jnp.zeros_like(stall), _no_heading(lam.shape, shape[0], cuts)

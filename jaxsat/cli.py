@@ -647,9 +647,9 @@ def run() -> None:
     files were removed while the interrupt unwound, and neither the interpreter's teardown nor
     even the release of the interrupted frames may run while XLA still traces, compiles or
     computes on its own threads (the bound's background compile, a dispatched search step):
-    releasing them crashed the exit with SIGSEGV instead of 130, in 3 of 13 runs beside a CPU load,
-    with the background compile tracing (tests/test_bad_input.py; 0 of 37 since). Ctrl-C is never dropped
-    (interrupt.py)."""
+    releasing them crashed the exit with SIGSEGV instead of 130, in 3 of 13 runs beside a CPU
+    load, with the background compile tracing (tests/test_bad_input.py; 0 of 37 since). Ctrl-C is
+    never dropped (interrupt.py)."""
     interrupt.install()
     sys.exit(main(on_interrupt=_leave_now))
 

@@ -546,7 +546,7 @@ def test_a_knapsack_batch_halves_its_step_by_the_steps_its_share_buys(tiny_pairs
     assert lagrange.budget_patience(70) == lagrange.MIN_PATIENCE < lagrange.PATIENCE
     assert lagrange.share_step_patience(300, 10, 0.67, 0.011) == lagrange.budget_patience(70)
     assert lagrange.share_step_patience(300, 10, 100.0, 1e-3) == lagrange.budget_patience(300) == lagrange.PATIENCE
-    assert lagrange.share_step_patience(300, 10, 100.0, 1e-3, "knapsack") == 300 // lagrange.TIMED_HALVING
+    assert lagrange.share_step_patience(300, 10, 100.0, 1e-3, "knapsack") == 300 // lagrange.PATIENCE_DIVISOR
     # the sequenced DP under a limit: at least PATIENCE, more where its share buys more steps (its
     # first two chunks run at PATIENCE: unprepared, the first holds the compile and is not timed)
     fixed = insts[1:8:2]

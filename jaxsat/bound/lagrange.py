@@ -149,10 +149,11 @@ MOMENTUM = {"timed": 0.5, "knapsack": 0.5}
 # (theta 1, patience 10) 4.92 / 4.92 / 4.01 / 3.89 / 3.67 %; (0.5, 3) 4.68 / 4.18 / 4.02 / 3.76 /
 # 3.23; after 50 / 100 / 200: (0.5, 3) 3.38 / 3.19 / 3.19 (it stalls), (0.5, 5) 3.68 / 2.91 / 2.87,
 # (0.5, 10) 3.82 / 3.32 / 2.75, (1, 10) 3.75 / 3.00 / 2.77. So patience = the steps the share buys
-# / TIMED_HALVING, within [MIN_PATIENCE, PATIENCE]. Without a warm-up (`jaxsat bound`, 300 cold
+# / PATIENCE_DIVISOR, within [MIN_PATIENCE, PATIENCE]. Without a warm-up (`jaxsat bound`, 300 cold
 # timed steps) theta 1 and PATIENCE stay: 2.64 % against 2.75 % (patience 5) and 3.05 % (2).
+# The same divisor serves every orbit term, each within its own PATIENCE_RANGE (budget_patience).
 TIMED_THETA = 0.5
-TIMED_HALVING = 20
+PATIENCE_DIVISOR = 20
 MIN_PATIENCE = 3
 # The orbit terms whose steps are split over the devices (over_orbits: the orbits M / D on each,
 # the same bits as on one). Only the timed term's work is compute-bound enough to pay: ms per step,
@@ -189,9 +190,9 @@ RUN_ON = 10
 
 def budget_patience(steps: float, kernel: str = "timed") -> int:
     """The stalled steps after which the step halves, for a phase of `kernel`'s steps that has
-    about `steps` of them: a TIMED_HALVING-th of them, within PATIENCE_RANGE[kernel]."""
+    about `steps` of them: a PATIENCE_DIVISOR-th of them, within PATIENCE_RANGE[kernel]."""
     low, high = PATIENCE_RANGE[kernel]
-    return int(np.clip(steps // TIMED_HALVING, low, np.inf if high is None else high))
+    return int(np.clip(steps // PATIENCE_DIVISOR, low, np.inf if high is None else high))
 
 
 def share_step_patience(total: int, ran: int, left: float, cost: float, kernel: str = "timed") -> int:

@@ -14,8 +14,9 @@ gain shrinks by the failure product), which is how redundancy against clouds ent
 Only the orbit that changed is re-evaluated after an insertion, and that in array operations over
 every (window, position) pair at once (`best_insertions`), so an insertion costs about (windows in
 that orbit) x (its sequence length) element operations: 15-500 in 0.3 s where replaying every trial
-took 279 s (docs/BENCHMARKS.md). tests/reference.py keeps the plain version; the two agree window
-for window.
+took 279 s (docs/BENCHMARKS.md). The choice among every orbit's candidates is one argmax over a
+flat score array, so ONERA's hundred revolutions cost no Python loop per insertion (ONERA-500:
+2.35 -> 0.76 s). tests/reference.py keeps the plain version; the two agree window for window.
 """
 
 from __future__ import annotations
@@ -99,20 +100,29 @@ def greedy_until(inst: Instance, deadline: float | None, start: list[list[int]] 
     With `start` (feasible sequences per orbit) the insertion continues from that schedule."""
     seqs: list[list[int]] = [list(seq) for seq in start] if start is not None else [[] for _ in inst.orbits]
     fail = failure_product(inst, seqs)
-    options = [best_insertions(o, seq) for o, seq in zip(inst.orbits, seqs)]  # per orbit ([W] position, [W] cost)
-    tasks = [o.task for o in inst.orbits]
+    # Every orbit's windows side by side, in (orbit, window) order, so that one argmax over the
+    # flat scores picks the first best, as a scan over the orbits would; an insertion rewrites its
+    # orbit's slice of `cost` and `position` only. (Per-orbit lists rebuilt every insertion took
+    # 1.5 of ONERA-500's 2.1 s.)
+    offsets = np.cumsum([0] + [o.num_windows for o in inst.orbits])
+    task = np.concatenate([o.task for o in inst.orbits]).astype(np.int64)
+    p = np.concatenate([o.p for o in inst.orbits])
+    profit = np.asarray(inst.profit, dtype=float)[task]
+    position = np.zeros(offsets[-1], dtype=np.int64)
+    cost = np.full(offsets[-1], np.inf)
+    for k, (o, seq) in enumerate(zip(inst.orbits, seqs)):
+        position[offsets[k]:offsets[k + 1]], cost[offsets[k]:offsets[k + 1]] = best_insertions(o, seq)
     while deadline is None or time.perf_counter() < deadline:
-        # Every orbit's candidates in (orbit, window) order; the first best score wins, as a scan would.
-        gains = [inst.profit[t] * fail[t] * o.p for t, o in zip(tasks, inst.orbits)]
-        scores = np.concatenate([np.where((g > 0) & np.isfinite(c), g / (c + 1e-9), -np.inf) for g, (_, c) in zip(gains, options)])
+        gains = profit * fail[task] * p
+        scores = np.where((gains > 0) & np.isfinite(cost), gains / (cost + 1e-9), -np.inf)
         if not scores.size or scores.max() == -np.inf:
             return seqs, True
         flat = int(np.argmax(scores))
-        k = int(np.searchsorted(np.cumsum([o.num_windows for o in inst.orbits]), flat, side="right"))
-        j = flat - sum(o.num_windows for o in inst.orbits[:k])
-        seqs[k].insert(int(options[k][0][j]), j)
-        fail[inst.orbits[k].task[j]] *= 1.0 - inst.orbits[k].p[j]
-        options[k] = best_insertions(inst.orbits[k], seqs[k])
+        k = int(np.searchsorted(offsets[1:], flat, side="right"))
+        j = flat - int(offsets[k])
+        seqs[k].insert(int(position[flat]), j)
+        fail[task[flat]] *= 1.0 - p[flat]
+        position[offsets[k]:offsets[k + 1]], cost[offsets[k]:offsets[k + 1]] = best_insertions(inst.orbits[k], seqs[k])
     return seqs, False
 
 

@@ -6,6 +6,7 @@ this one, each in a fresh process.
 
     .venv/bin/python scripts/bench_recreate_steps.py --set 9-50 9-60 --steps 10000
     .venv/bin/python scripts/bench_recreate_steps.py --set 15-300 --steps 3000 --repo ../old
+    .venv/bin/python scripts/bench_recreate_steps.py --files onera-500.json --steps 4000 --seeds 0 1 2
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from jaxsat.settings import Settings
 s = Settings()
 files = {files!r}
 insts = [load_instance(f) for f in files] if files else [generate_instance({name!r}, i, 0) for i in range({count!r})]
-res = recreate_pass(insts, [greedy_windows(i) for i in insts], s.recreate_lanes, {steps!r}, seed=0, devices=available_cores(),
+res = recreate_pass(insts, [greedy_windows(i) for i in insts], s.recreate_lanes, {steps!r}, seed={seed!r}, devices=available_cores(),
                     completion=s.recreate_completion, tolerance=s.recreate_tolerance, chains=s.recreate_chains,
                     every_orbit=s.recreate_every_orbit, reach=s.recreate_reach, span=s.recreate_span, long_every=s.recreate_long_every)
 optima = json.load(open({optima!r}))["optima"]
@@ -42,18 +43,25 @@ print(json.dumps({{"values": [r.value for r in res], "mean_value": float(np.mean
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--set", nargs="+", required=True, dest="sets", help="data/sets folders, or shapes to generate (seed 0)")
+    ap.add_argument("--set", nargs="+", default=[], dest="sets", help="data/sets folders, or shapes to generate (seed 0)")
+    ap.add_argument("--files", nargs="+", default=[], help="instance files, solved as one more batch")
+    ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="the pass's seeds, one row each")
     ap.add_argument("--count", type=int, default=3, help="instances of a generated shape")
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--repo", type=Path, help="another checkout to run beside this one (the baseline)")
     ap.add_argument("--out", type=Path, help="a JSON-lines file the rows are appended to")
     a = ap.parse_args()
-    for name in a.sets:
-        files = [str(f) for f in sorted((ROOT / "data" / "sets" / name).glob("*.json"))]
-        for label, repo in checkouts(a.repo):
-            code = CODE.format(repo=str(repo), files=files, name=name, count=a.count, steps=a.steps,
-                               optima=str(ROOT / "data" / "optima.json"))
-            emit({"set": name, "steps": a.steps, "checkout": label, "repo": str(repo), **run_row(code, repo)}, a.out)
+    if not a.sets and not a.files:
+        ap.error("give --set or --files")
+    batches = [(name, [str(f) for f in sorted((ROOT / "data" / "sets" / name).glob("*.json"))]) for name in a.sets]
+    if a.files:
+        batches.append((" ".join(Path(f).stem for f in a.files), [str(Path(f).resolve()) for f in a.files]))
+    for name, files in batches:
+        for seed in a.seeds:
+            for label, repo in checkouts(a.repo):
+                code = CODE.format(repo=str(repo), files=files, name=name, count=a.count, steps=a.steps, seed=seed,
+                                   optima=str(ROOT / "data" / "optima.json"))
+                emit({"set": name, "steps": a.steps, "seed": seed, "checkout": label, "repo": str(repo), **run_row(code, repo)}, a.out)
 
 
 if __name__ == "__main__":

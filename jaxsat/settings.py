@@ -117,7 +117,8 @@ class Settings:
         "recreate pass: on every N-th step the long moves may ruin any slice, whatever --recreate-span says "
         "(0: never)")))
     recreate_tolerance: float = _setting(0.01, Rule(float, minimum=0, limit=1, limit_text="1 (exclusive)", help=(
-        "the recreate pass may walk to schedules within this share of its best value to leave a local optimum; "
+        "the recreate pass may walk to schedules within this share of its best value to leave a local optimum "
+        "(times 16 / M on an instance of M > 16 orbits: a move rebuilds one orbit); "
         "the share cools linearly to 0 over the pass")))
     # 1: each one-orbit search is the best of its improve_batch_rollouts rollouts. Measured better
     # than 512 on all six shapes tried at 10 s per instance (docs/RESULTS.md, ablation): cheap

@@ -7,6 +7,7 @@ this one, each in a fresh process.
     .venv/bin/python scripts/bench_recreate_steps.py --set 9-50 9-60 --steps 10000
     .venv/bin/python scripts/bench_recreate_steps.py --set 15-300 --steps 3000 --repo ../old
     .venv/bin/python scripts/bench_recreate_steps.py --files onera-500.json --steps 4000 --seeds 0 1 2
+    .venv/bin/python scripts/bench_recreate_steps.py --set 9-60 --steps 3000 --config tolerance.toml
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from jaxsat.improve.recreate import recreate_pass
 from jaxsat.instance import load_instance
 from jaxsat.parallel import available_cores
 from jaxsat.settings import Settings
-s = Settings()
+s = Settings.from_file({config!r}) if {config!r} else Settings()
 files = {files!r}
 insts = [load_instance(f) for f in files] if files else [generate_instance({name!r}, i, 0) for i in range({count!r})]
 res = recreate_pass(insts, [greedy_windows(i) for i in insts], s.recreate_lanes, {steps!r}, seed={seed!r}, devices=available_cores(),
@@ -46,6 +47,7 @@ def main() -> None:
     ap.add_argument("--set", nargs="+", default=[], dest="sets", help="data/sets folders, or shapes to generate (seed 0)")
     ap.add_argument("--files", nargs="+", default=[], help="instance files, solved as one more batch")
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="the pass's seeds, one row each")
+    ap.add_argument("--config", help="a settings file (as `jaxsat solve --config`) for the pass's settings")
     ap.add_argument("--count", type=int, default=3, help="instances of a generated shape")
     ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--repo", type=Path, help="another checkout to run beside this one (the baseline)")
@@ -60,8 +62,9 @@ def main() -> None:
         for seed in a.seeds:
             for label, repo in checkouts(a.repo):
                 code = CODE.format(repo=str(repo), files=files, name=name, count=a.count, steps=a.steps, seed=seed,
+                                   config=str(Path(a.config).resolve()) if a.config else "",
                                    optima=str(ROOT / "data" / "optima.json"))
-                emit({"set": name, "steps": a.steps, "seed": seed, "checkout": label, "repo": str(repo), **run_row(code, repo)}, a.out)
+                emit({"set": name, "steps": a.steps, "seed": seed, "config": a.config, "checkout": label, "repo": str(repo), **run_row(code, repo)}, a.out)
 
 
 if __name__ == "__main__":

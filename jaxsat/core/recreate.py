@@ -58,6 +58,13 @@ LONG_EVERY = 4
 # runs to its own longest refill, not the step's (same results, less idle lane work).
 LANE_GROUPS = 4
 EVERY_WINDOW = MAX_ACTIONS  # a `reach` no orbit has: every window is a candidate for every gap
+# The walk's tolerance is a share of the whole value, but a move rebuilds one orbit: with M orbits
+# a share of the value is M times as large against what one orbit holds. Up to TOLERANCE_ORBITS
+# orbits the tolerance applies as given (tuned on the 9- and 15-orbit sets); beyond, it shrinks by
+# TOLERANCE_ORBITS / M. ONERA-500 (104 revolutions), 4000 steps from greedy, seeds 0-3: 175.48
+# mean with 0.01 as given, 175.64 with 0.002 (every seed higher), 175.77 with 0.001 (seeds 0, 1)
+# (docs/RESULTS.md, "The walk's tolerance per orbit").
+TOLERANCE_ORBITS = 16
 
 
 @array_dataclass
@@ -527,10 +534,17 @@ def apply(schedule: Schedule, candidate: Candidate) -> Schedule:
     return schedule
 
 
+def orbit_tolerance(problem: Problem, tolerance) -> chex.Array:
+    """[] float32: the walk's tolerance for this instance, `tolerance` times
+    min(1, TOLERANCE_ORBITS / orbits)."""
+    return jnp.float32(tolerance) * jnp.minimum(1.0, TOLERANCE_ORBITS / jnp.maximum(problem.num_orbits, 1).astype(jnp.float32))
+
+
 def init_improve(problem: Problem, schedule: Schedule, tolerance=0.0) -> ImproveState:
+    """The pass's state at `schedule`, its walk's tolerance scaled to the orbit count (`orbit_tolerance`)."""
     value = schedule_value(problem, timeline(problem, schedule))
     zero = jnp.int32(0)
-    return ImproveState(schedule=schedule, value=value, best=schedule, best_value=value, tolerance=jnp.float32(tolerance),
+    return ImproveState(schedule=schedule, value=value, best=schedule, best_value=value, tolerance=orbit_tolerance(problem, tolerance),
                         accepted=zero, improved=zero)
 
 

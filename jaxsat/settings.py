@@ -105,6 +105,11 @@ class Settings:
         "recreate pass: where lanes improve several orbits in one step, apply the best move of each at once "
         "(kept when the combination, re-valued, beats the best single move); the default, "
         "--no-recreate-every-orbit: one move per step")))
+    recreate_orbit_walk: bool = _setting(True, Rule(bool, help=(
+        "recreate pass, with --recreate-every-orbit: every orbit takes its own step of the walk in one step (its best "
+        "improving lane, else a random lane within 1/M of the tolerance), all applied together while the re-valued "
+        "schedule stays within the tolerance of the best (the default); --no-recreate-orbit-walk: only improving "
+        "orbits combine and the walk moves one lane")))
     recreate_reach: int = _setting(0, Rule(int, minimum=0, maximum=EVERY_WINDOW, help=(
         "recreate pass: candidate windows per gap, the ones that can open first after it (fewer: cheaper "
         "lanes, shorter ruins; at least the orbit's windows: every window; 0, the default: 1.25 times the most "

@@ -32,7 +32,8 @@ files = {files!r}
 insts = [load_instance(f) for f in files] if files else [generate_instance({name!r}, i, 0) for i in range({count!r})]
 res = recreate_pass(insts, [greedy_windows(i) for i in insts], s.recreate_lanes, {steps!r}, seed={seed!r}, devices=available_cores(),
                     completion=s.recreate_completion, tolerance=s.recreate_tolerance, chains=s.recreate_chains,
-                    every_orbit=s.recreate_every_orbit, reach=s.recreate_reach, span=s.recreate_span, long_every=s.recreate_long_every)
+                    every_orbit=s.recreate_every_orbit, reach=s.recreate_reach, span=s.recreate_span, long_every=s.recreate_long_every,
+                    **({{"orbit_walk": s.recreate_orbit_walk}} if hasattr(s, "recreate_orbit_walk") else {{}}))  # older checkouts lack it
 optima = json.load(open({optima!r}))["optima"]
 share = [100 * r.value / optima[i.name]["value"] for r, i in zip(res, insts) if i.name in optima]
 print(json.dumps({{"values": [r.value for r in res], "mean_value": float(np.mean([r.value for r in res])),

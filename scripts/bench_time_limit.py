@@ -60,6 +60,8 @@ ABLATION = {
     "lanes-2048": {"recreate_lanes": 2048},
     "every-orbit": {"recreate_every_orbit": True},  # a step applies the best move of every improved orbit at once
     "one-move": {"recreate_every_orbit": False},  # one move per step (the default before every-orbit became it)
+    "orbit-walk": {"recreate_orbit_walk": True},  # every orbit takes its own step of the walk at once
+    "lane-walk": {"recreate_orbit_walk": False},  # the walk moves one lane (the default before orbit-walk became it)
     "span-any": {"recreate_span": 0, "recreate_long_every": 0},  # a long move may ruin any slice (the default before recreate_span)
     "span-5": {"recreate_span": 5, "recreate_long_every": 0},  # long moves always at most 5 observations
     "long-every-4": {"recreate_span": 5, "recreate_long_every": 4},

@@ -202,7 +202,8 @@ def test_every_orbit_combination_applies_each_orbits_best_improving_lane(cases):
         problem, schedule, _, found = _lanes(inst, windows, "random", lanes=32, seed=300 + case)
         value = expected_value(inst, windows)
         improving = found.value > value + 1e-6
-        joint, changed = jax.jit(rc.combine)(schedule, jax.tree.map(jnp.asarray, found), jnp.asarray(improving))
+        choice = jnp.where(jnp.asarray(improving), jnp.asarray(found.value), -jnp.inf)
+        joint, changed = jax.jit(rc.combine)(schedule, jax.tree.map(jnp.asarray, found), choice)
         want = [list(s) for s in windows]
         touched = 0
         for k in range(inst.num_orbits):
@@ -225,6 +226,62 @@ def test_every_orbit_combination_applies_each_orbits_best_improving_lane(cases):
     every = recreate_pass(instances, starts, lanes=16, steps=30, seed=2, every_orbit=True)
     for inst, start, r in zip(instances, starts, every):
         assert r.value >= expected_value(inst, start) and r.value == expected_value(inst, r.windows)
+
+
+def test_the_walk_in_every_orbit_takes_each_orbits_lane_within_its_share(cases, optima):
+    """walk_choice + combine == a plain loop: per orbit, among its improving lanes and its walk
+    lanes (lane_scores) whose value gives up at most 1 / M of the room to the walk's floor, the
+    first of highest score, spliced into that orbit alone; orbits whose lanes only walk do move.
+    A step with the orbit walk stays at or above the floor; the pass with it never ends below its
+    start and reaches the brute-force optima as the plain pass does."""
+    walked = combined = 0
+    tolerance = 0.3  # wide, so that the tiny orbits have walk lanes within their share
+
+    def evaluate(p, o, s, line, span, keys):
+        return rc.candidates(p, o, s, line, keys, span=span)
+
+    step = jax.jit(lambda p, st, key: rc.improve_step(p, st, key, 32, evaluate, 1.0, every_orbit=True, orbit_walk=True))
+    for case, (inst, greedy) in enumerate(cases):
+        problem, schedule, _, found = _lanes(inst, greedy, "random", lanes=32, seed=700 + case)
+        value = np.float32(expected_value(inst, greedy))
+        state = rc.ImproveState(schedule=schedule, value=jnp.float32(value), best=schedule, best_value=jnp.float32(value),
+                                tolerance=jnp.float32(tolerance), accepted=jnp.int32(0), improved=jnp.int32(0))
+        improving, score = jax.jit(rc.lane_scores)(jnp.asarray(found.value), state, jnp.float32(1.0), jax.random.PRNGKey(case),
+                                                   ~jax.jit(rc.unchanged)(schedule, jax.tree.map(jnp.asarray, found)))
+        choice = jax.jit(rc.walk_choice)(problem, jnp.asarray(found.value), state, jnp.float32(1.0), improving, score)
+        joint, changed = jax.jit(rc.combine)(schedule, jax.tree.map(jnp.asarray, found), choice)
+        improving, score = np.asarray(improving), np.asarray(score)
+        share = value - (value - value * np.float32(1 - tolerance)) / inst.num_orbits
+        want, touched = [list(w) for w in greedy], 0
+        for k in range(inst.num_orbits):
+            lanes = [b for b in range(32) if found.move.orbit[b, 0] == k
+                     and (improving[b] or (score[b] >= 0 and found.value[b] >= share - 1e-4 * abs(share)))]
+            if not lanes:
+                continue
+            b = max(lanes, key=lambda b: (score[b], -b))
+            walked += not improving[b]
+            cut, resume, count = int(found.move.cut[b, 0]), int(found.move.resume[b, 0]), int(found.count[b, 0])
+            want[k] = want[k][:cut] + found.segment[b, 0, :count].tolist() + want[k][resume:]
+            touched += 1
+        seq, length = np.asarray(joint.seq), np.asarray(joint.length)
+        assert [seq[k, : length[k]].tolist() for k in range(inst.num_orbits)] == want, inst.name
+        assert int(changed) == touched and realize(inst, want).repaired == 0
+        combined += touched > 1
+        after = step(problem, state, jax.random.PRNGKey(case))
+        assert float(after.value) >= float(rc.walk_floor(state, 1.0))
+        assert float(after.value) == pytest.approx(expected_value(inst, [np.asarray(after.schedule.seq)[k, : int(after.schedule.length[k])]
+                                                                         .tolist() for k in range(inst.num_orbits)]), rel=1e-5)
+    assert walked >= 10 and combined >= 4  # orbits that only walk do move, several at once (measured: 17 and 6)
+    instances = [inst for inst, _ in cases]
+    starts = [w for _, w in cases]
+    for start, steps in ((starts, 20), ([[[] for _ in inst.orbits] for inst in instances], 200)):
+        results = recreate_pass(instances, start, lanes=32, steps=steps, seed=0, tolerance=tolerance, every_orbit=True, orbit_walk=True)
+        for inst, begin, r in zip(instances, start, results):
+            assert expected_value(inst, begin) <= r.value == expected_value(inst, r.windows)
+            assert realize(inst, r.windows).repaired == 0
+    values = np.array([r.value for r in results])  # from empty schedules
+    assert (values <= optima + 1e-9).all()
+    assert np.sum(np.isclose(values, optima, rtol=1e-9)) >= 38  # as the plain pass (measured: 40 of 40)
 
 
 def test_a_lane_that_puts_back_what_it_ruined_is_no_move(cases):

@@ -503,17 +503,18 @@ def splice(schedule: Schedule, move: Move, segment: chex.Array, count: chex.Arra
     return Schedule(seq=schedule.seq.at[k].set(row), length=schedule.length.at[k].set(new_length))
 
 
-def combine(schedule: Schedule, found: Candidate, improving: chex.Array) -> tuple[Schedule, chex.Array]:
-    """(the schedule with every orbit's best improving one-orbit lane applied at once, [] how many
-    orbits changed). found: [B] one-orbit candidates; improving: [B] bool. Each lane's value assumed
-    the other orbits unchanged; moves on different orbits interact only through shared tasks, so
-    the caller re-values the combination."""
+def combine(schedule: Schedule, found: Candidate, choice: chex.Array) -> tuple[Schedule, chex.Array]:
+    """(the schedule with every orbit's chosen one-orbit lane applied at once, [] how many orbits
+    changed). found: [B] one-orbit candidates; choice: [B] float32, -inf for a lane no orbit may
+    take; per orbit the first lane of highest choice is applied (improving lanes by their value,
+    or `walk_choice`). Each lane's value assumed the other orbits unchanged; moves on different
+    orbits interact only through shared tasks, so the caller re-values the combination."""
     m, b = schedule.seq.shape[0], found.value.shape[0]
     orbit = found.move.orbit[:, 0]
-    value = jnp.where(improving, found.value, -jnp.inf)
-    best = jax.ops.segment_max(value, orbit, num_segments=m)  # [M]
+    eligible = choice > -jnp.inf
+    best = jax.ops.segment_max(choice, orbit, num_segments=m)  # [M]
     lane = jnp.arange(b)
-    chosen = jax.ops.segment_min(jnp.where(improving & (value == best[orbit]), lane, b), orbit, num_segments=m)  # [M], b: none
+    chosen = jax.ops.segment_min(jnp.where(eligible & (choice == best[orbit]), lane, b), orbit, num_segments=m)  # [M], b: none
 
     def row(k, c):
         has, c = c < b, jnp.minimum(c, b - 1)
@@ -573,18 +574,41 @@ def lane_scores(values: chex.Array, state: ImproveState, cooling, key: chex.PRNG
     walk off the local optimum, record-to-record travel). `changes` [B]: lanes that change the
     schedule (~`unchanged`); the others are no move, whatever their float32 value."""
     improving = changes & (values > state.value)
-    walk = changes & (values != state.value) & (values >= state.best_value * (1.0 - state.tolerance * cooling))
+    walk = changes & (values != state.value) & (values >= walk_floor(state, cooling))
     return improving, jnp.where(improving, 2.0 + values - state.value,
                                 jnp.where(walk, jax.random.uniform(key, values.shape), -1.0))
 
 
+def walk_floor(state: ImproveState, cooling) -> chex.Array:
+    """[]: the least value the walk may move to, best_value * (1 - tolerance * cooling)."""
+    return state.best_value * (1.0 - state.tolerance * cooling)
+
+
+def walk_choice(problem: Problem, values: chex.Array, state: ImproveState, cooling, improving: chex.Array,
+                score: chex.Array) -> chex.Array:
+    """[B] float32, `combine`'s choice for a step of the walk in every orbit at once: each orbit
+    takes its improving lane of highest value, else a random one of its walk lanes (`lane_scores`)
+    that gives up at most 1 / M of the walk's room (value >= value - (value - walk_floor) / M);
+    -inf for the rest. Moves on different orbits add up, so M orbits each within their share stay
+    near the floor together; the caller keeps the combination only if it, re-valued, does."""
+    orbits = jnp.maximum(problem.num_orbits, 1).astype(jnp.float32)
+    share = state.value - (state.value - walk_floor(state, cooling)) / orbits
+    return jnp.where(improving | ((score >= 0.0) & (values >= share)), score, -jnp.inf)
+
+
 def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes: int, evaluate, cooling=1.0,
-                 every_orbit: bool = False, order: WindowOrder | None = None, span=LONG_SPAN) -> ImproveState:
+                 every_orbit: bool = False, order: WindowOrder | None = None, span=LONG_SPAN,
+                 orbit_walk: bool = False) -> ImproveState:
     """One step: `lanes` candidate moves from the current schedule; the best is applied if it
     raises the value, else a random one that stays within state.tolerance * cooling of the best.
     With `every_orbit` (static; one-orbit moves), where lanes raise the value on several orbits,
     the best lane of every such orbit is applied at once (`combine`) if that, re-valued, beats the
     best lane alone: on instances of ~100 orbits a step then improves many orbits, not one.
+    With `orbit_walk` too (static), every orbit takes its own step of the walk (`walk_choice`: its
+    best improving lane, else a random walk lane within 1 / M of the walk's room), and the
+    combination replaces the single lane whenever, re-valued, it stays above `walk_floor`: the walk
+    moves in M orbits per step instead of one. At fixed steps from greedy 15-300 gains 0.4 %
+    (docs/RESULTS.md, "The walk in every orbit").
     `evaluate(problem, order, schedule, timeline, span, lane_keys) -> Candidate [B]` is
     `candidates`, or its split over devices; `order`: `window_order(problem)` (computed here if
     None); `span`: the most observations a long move ruins this step (0: any slice)."""
@@ -600,9 +624,14 @@ def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes
     schedule = jax.tree.map(lambda new, old: jnp.where(accept, new, old), moved, state.schedule)
     value = jnp.where(accept, pick.value, state.value)
     if every_orbit and found.move.orbit.shape[1] == 1:
-        joint, changed = combine(state.schedule, found, improving)
+        if orbit_walk:
+            choice = walk_choice(problem, found.value, state, cooling, improving, score)
+        else:
+            choice = jnp.where(improving, found.value, -jnp.inf)
+        joint, changed = combine(state.schedule, found, choice)
         joint_value = schedule_value(problem, timeline(problem, joint))
-        better_jointly = (changed > 1) & (joint_value > value)
+        kept = (joint_value >= walk_floor(state, cooling)) if orbit_walk else (joint_value > value)
+        better_jointly = (changed > 1) & kept
         schedule = jax.tree.map(lambda new, old: jnp.where(better_jointly, new, old), joint, schedule)
         value = jnp.where(better_jointly, joint_value, value)
     better = value > state.best_value
@@ -618,7 +647,8 @@ def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes
 
 
 def improve_steps(problem: Problem, state: ImproveState, key: chex.PRNGKey, first, stop, horizon, lanes: int, evaluate,
-                  every_orbit: bool = False, span: int = LONG_SPAN, long_every: int = LONG_EVERY) -> ImproveState:
+                  every_orbit: bool = False, span: int = LONG_SPAN, long_every: int = LONG_EVERY,
+                  orbit_walk: bool = False) -> ImproveState:
     """Steps first..stop-1 of a pass planned for `horizon` steps: step i uses fold_in(key, i) and
     the tolerance cooled linearly, state.tolerance * (1 - i / horizon) (threshold accepting: wide
     walks early, a pure ascent at the end). Long moves ruin at most `span` observations, except on
@@ -631,6 +661,6 @@ def improve_steps(problem: Problem, state: ImproveState, key: chex.PRNGKey, firs
         cooling = jnp.clip(1.0 - i / jnp.maximum(horizon, 1), 0.0, 1.0)
         any_slice = (i % long_every == long_every - 1) if long_every > 0 else False
         return improve_step(problem, s, jax.random.fold_in(key, i), lanes, evaluate, cooling, every_orbit, order,
-                            jnp.where(any_slice, 0, span))
+                            jnp.where(any_slice, 0, span), orbit_walk)
 
     return jax.lax.fori_loop(first, stop, one, state)

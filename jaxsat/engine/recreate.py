@@ -41,19 +41,19 @@ def _init(problems, schedules, tolerance):
 
 
 def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate, every_orbit: bool = False,
-           span: int = LONG_SPAN, long_every: int = LONG_EVERY):
+           span: int = LONG_SPAN, long_every: int = LONG_EVERY, orbit_walk: bool = False):
     """The step the improver calls, chunk after chunk (tests wrap it in chex.assert_max_traces)."""
-    return jax.vmap(lambda p, s, k: improve_steps(p, s, k, first, stop, horizon, lanes, evaluate, every_orbit, span, long_every))(
-        problems, states, keys)
+    return jax.vmap(lambda p, s, k: improve_steps(p, s, k, first, stop, horizon, lanes, evaluate, every_orbit, span, long_every,
+                                                  orbit_walk))(problems, states, keys)
 
 
 def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, orbits_per_move: int,
                       layout: Layout, every_orbit: bool = False, reach: int = EVERY_WINDOW,
-                      span: int = LONG_SPAN, long_every: int = LONG_EVERY) -> tuple[CompiledRecreate, float]:
+                      span: int = LONG_SPAN, long_every: int = LONG_EVERY, orbit_walk: bool = False) -> tuple[CompiledRecreate, float]:
     """(the compiled pass for these shapes, compile seconds; 0 when reused). K is already padded
     to `layout` (parallel/layout.py)."""
     signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout, every_orbit, reach, span,
-                 long_every)
+                 long_every, orbit_walk)
     if signature in _EXECUTABLES:
         return _EXECUTABLES[signature], 0.0
     t0 = time.perf_counter()
@@ -67,7 +67,7 @@ def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, or
     lowered = jax.jit(shard(layout, _init, (batch, batch, whole), batch)).lower(problems, schedules, tolerance)
     init, states = lowered.compile(), lowered.out_info
     step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate, every_orbit=every_orbit, span=span,
-                         long_every=long_every),
+                         long_every=long_every, orbit_walk=orbit_walk),
                  (batch, batch, batch, whole, whole, whole), batch)
     scalar = jax.ShapeDtypeStruct((), jnp.int32)
     steps_exe = jax.jit(step).lower(problems, states, keys, scalar, scalar, scalar).compile()

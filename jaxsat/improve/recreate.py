@@ -114,13 +114,15 @@ def recreate_pass(
     reach: int = EVERY_WINDOW,
     span: int = LONG_SPAN,
     long_every: int = LONG_EVERY,
+    orbit_walk: bool = False,
 ) -> list[RecreateResult]:
     """Improve each `starts[i]` (window sequences per orbit). Without `time_limit`: `steps` steps
     per instance; with it: until the seconds are spent (each bucket its share by instance count),
     at most `steps` steps. Each instance runs `chains` independent chains from its start (own
     keys; the best is kept): rows of the batch like instances, so one instance keeps several
     devices busy without a collective per step, and the result is the same on any device count.
-    `every_orbit`: a step may apply the best move of every orbit at once (core.recreate.improve_step).
+    `every_orbit`: a step may apply the best move of every orbit at once (core.recreate.improve_step);
+    `orbit_walk` (with it): every orbit takes its own step of the walk, applied together.
     `reach`: candidate windows per gap (core.recreate.recreate; AUTO_REACH: `auto_reach` of each
     bucket); `span`: the most observations a
     long move ruins (core.recreate.sample_move; 0: any slice), except on every `long_every`-th step
@@ -142,7 +144,7 @@ def recreate_pass(
                                        for i, r in zip(owner, rows)]))
         bucket_reach = auto_reach([instances[i] for i in members]) if reach == AUTO_REACH else reach
         compiled, compile_s = compiled_recreate(problems, schedules, keys, lanes, completion, orbits_per_move, layout, every_orbit,
-                                                bucket_reach, span, long_every)
+                                                bucket_reach, span, long_every, orbit_walk)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()
         states = compiled.init(problems, schedules, jnp.float32(tolerance))

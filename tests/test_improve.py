@@ -101,6 +101,8 @@ def test_pipeline_never_below_its_stages(nine_orbit, tiny_instances, improve):
             assert block["simulations"] > 0 and block["exact_orbits"] < r.instance.num_orbits
         else:  # every step ran, and some moves raised the value
             assert block["steps"] == 60 and block["lanes"] == 32 * FAST.recreate_chains and block["improved"] > 0
+            # the tolerance the walk used, as given up to 16 orbits (core.recreate.orbit_tolerance)
+            assert block["tolerance"] == pytest.approx(FAST.recreate_tolerance, rel=1e-6)
             assert r.winner == "recreate" and r.rollouts >= 60 * 32
         assert r.report.value > r.document["solver"]["warm_start"]["value"]
 

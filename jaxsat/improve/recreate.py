@@ -73,6 +73,7 @@ class RecreateResult:
     seconds: float  # this instance's share of the pass's time, compile excluded
     compile_seconds: float  # compile time of its bucket (0 when reused)
     cpu_per_wall: float  # process CPU seconds / wall seconds over its bucket's steps: how busy the cores were
+    tolerance: float  # the walk's starting tolerance on this instance (core.recreate.orbit_tolerance: scaled past 16 orbits)
 
     @property
     def rollouts(self) -> int:
@@ -81,7 +82,7 @@ class RecreateResult:
     def details(self) -> dict:
         return {"name": "recreate", "steps": self.steps, "lanes": self.lanes, "accepted": self.accepted,
                 "improved": self.improved, "start_value": self.start_value,
-                "reach": "every window" if self.reach >= EVERY_WINDOW else self.reach}
+                "reach": "every window" if self.reach >= EVERY_WINDOW else self.reach, "tolerance": self.tolerance}
 
 
 def schedule_arrays(inst: Instance, windows: list[list[int]], shape: tuple[int, int, int]) -> Schedule:
@@ -193,4 +194,4 @@ def _finish(inst: Instance, start: list[list[int]], host, row: int, steps: int, 
     if value < start_value:
         windows, value = [list(s) for s in start], start_value
     return RecreateResult(windows, value, start_value, steps, int(host.accepted[row]), int(host.improved[row]), lanes,
-                          min(reach, EVERY_WINDOW), seconds, compile_s, busy)
+                          min(reach, EVERY_WINDOW), seconds, compile_s, busy, float(host.tolerance[row]))

@@ -23,7 +23,9 @@ pipeline's default picks R from the most windows an orbit has open at once (impr
 32 on 15-300, at 2 s per instance +0.23 % over every window; every window on ONERA and 9-60).
 `improve_step` applies the best lane if it raises the value, else a random lane that stays within
 a tolerance of the best value (record-to-record travel; `improve_steps` cools the tolerance
-linearly to 0 over the planned steps), and keeps the best schedule seen apart.
+linearly to 0 over the planned steps), and keeps the best schedule seen apart; with `every_orbit`
+and `orbit_walk` (the pipeline's default) every orbit takes its own step at once (`combine`,
+`walk_choice`), re-valued together.
 
 Why this move: the search builds a schedule in time order and cannot revisit an early orbit once
 later ones are seen; greedy insertion never revisits a choice. A slice rebuilt with the rest of the

@@ -251,11 +251,12 @@ def test_the_walk_in_every_orbit_takes_each_orbits_lane_within_its_share(cases, 
         choice = jax.jit(rc.walk_choice)(problem, jnp.asarray(found.value), state, jnp.float32(1.0), improving, score)
         joint, changed = jax.jit(rc.combine)(schedule, jax.tree.map(jnp.asarray, found), choice)
         improving, score = np.asarray(improving), np.asarray(score)
-        share = value - (value - value * np.float32(1 - tolerance)) / inst.num_orbits
+        floor = value * (np.float32(1) - np.float32(tolerance))  # walk_floor at cooling 1, in float32 as the step
+        share = value - (value - floor) / np.float32(inst.num_orbits)
         want, touched = [list(w) for w in greedy], 0
         for k in range(inst.num_orbits):
             lanes = [b for b in range(32) if found.move.orbit[b, 0] == k
-                     and (improving[b] or (score[b] >= 0 and found.value[b] >= share - 1e-4 * abs(share)))]
+                     and (improving[b] or (score[b] >= 0 and found.value[b] >= share - 4 * np.spacing(share)))]  # a few ulps: XLA may fuse
             if not lanes:
                 continue
             b = max(lanes, key=lambda b: (score[b], -b))

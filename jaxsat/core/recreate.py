@@ -608,7 +608,7 @@ def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes
     best lane alone: on instances of ~100 orbits a step then improves many orbits, not one.
     With `orbit_walk` too (static), every orbit takes its own step of the walk (`walk_choice`: its
     best improving lane, else a random walk lane within 1 / M of the walk's room), and the
-    combination replaces the single lane whenever, re-valued, it stays above `walk_floor`: the walk
+    combination replaces the single lane whenever, re-valued, it stays at or above `walk_floor`: the walk
     moves in M orbits per step instead of one. At fixed steps from greedy 15-300 gains 0.4 %
     (docs/RESULTS.md, "The walk in every orbit").
     `evaluate(problem, order, schedule, timeline, span, lane_keys) -> Candidate [B]` is

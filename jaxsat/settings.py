@@ -123,7 +123,7 @@ class Settings:
         "(0: never)")))
     recreate_tolerance: float = _setting(0.01, Rule(float, minimum=0, limit=1, limit_text="1 (exclusive)", help=(
         "the recreate pass may walk to schedules within this share of its best value to leave a local optimum "
-        "(times 16 / M on an instance of M > 16 orbits: a move rebuilds one orbit); "
+        "(times sqrt(16 / M) on an instance of M > 16 orbits, 16 / M with --no-recreate-orbit-walk: a move rebuilds one orbit); "
         "the share cools linearly to 0 over the pass")))
     # 1: each one-orbit search is the best of its improve_batch_rollouts rollouts. Measured better
     # than 512 on all six shapes tried at 10 s per instance (docs/RESULTS.md, ablation): cheap

@@ -2,6 +2,8 @@
 the move against a plain reference, every candidate against the float64 checker, the pass against
 brute force, its start and itself (chunks, compiles, devices in tests/test_parallel.py)."""
 
+from functools import partial
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -318,21 +320,23 @@ def test_a_lane_that_puts_back_what_it_ruined_is_no_move(cases):
 
 
 def test_the_walks_tolerance_shrinks_past_sixteen_orbits(cases):
-    """init_improve keeps the tolerance as given up to TOLERANCE_ORBITS orbits and scales it by
-    TOLERANCE_ORBITS / M beyond (a move rebuilds one of M orbits); so a walk that 16 orbits allow
-    is refused at 64."""
+    """init_improve keeps the tolerance as given up to TOLERANCE_ORBITS orbits and scales it beyond:
+    by TOLERANCE_ORBITS / M for the one-lane walk (a move rebuilds one of M orbits), by its square
+    root where every orbit walks at once; so a walk that 16 orbits allow is refused at 64 by the
+    one-lane rule and allowed by the other."""
     inst, greedy = cases[0]
     problem, schedule = _arrays(inst, greedy)
-    init = jax.jit(rc.init_improve)
-    got = {m: float(init(problem.replace(num_orbits=jnp.int32(m)), schedule, 0.01).tolerance) for m in (1, 9, 16, 32, 104)}
-    assert got[1] == got[9] == got[16] == np.float32(0.01)
-    assert got[32] == pytest.approx(0.005, rel=1e-6) and got[104] == pytest.approx(0.01 * 16 / 104, rel=1e-6)
-    values = jnp.asarray([99.5], jnp.float32)  # 0.5 % below the best: within 0.01, not within 0.0025
-    for m, walks in ((16, True), (64, False)):
-        state = init(problem.replace(num_orbits=jnp.int32(m)), schedule, 0.01).replace(value=jnp.float32(100.0),
-                                                                                       best_value=jnp.float32(100.0))
-        _, score = jax.jit(rc.lane_scores)(values, state, jnp.float32(1.0), jax.random.PRNGKey(0), jnp.asarray([True]))
-        assert (float(score[0]) >= 0) == walks, m
+    for orbit_walk, scale in ((False, lambda m: 16 / m), (True, lambda m: np.sqrt(16 / m))):
+        init = jax.jit(partial(rc.init_improve, orbit_walk=orbit_walk))
+        got = {m: float(init(problem.replace(num_orbits=jnp.int32(m)), schedule, 0.01).tolerance) for m in (1, 9, 16, 32, 104)}
+        assert got[1] == got[9] == got[16] == np.float32(0.01)
+        assert got[32] == pytest.approx(0.01 * scale(32), rel=1e-6) and got[104] == pytest.approx(0.01 * scale(104), rel=1e-6)
+        values = jnp.asarray([99.6], jnp.float32)  # 0.4 % below the best: within 0.01 and 0.005, not within 0.0025
+        for m, walks in ((16, True), (64, orbit_walk)):
+            state = init(problem.replace(num_orbits=jnp.int32(m)), schedule, 0.01).replace(value=jnp.float32(100.0),
+                                                                                           best_value=jnp.float32(100.0))
+            _, score = jax.jit(rc.lane_scores)(values, state, jnp.float32(1.0), jax.random.PRNGKey(0), jnp.asarray([True]))
+            assert (float(score[0]) >= 0) == walks, (orbit_walk, m)
 
 
 def test_the_automatic_reach_covers_the_most_windows_open_at_once(cases, monkeypatch):

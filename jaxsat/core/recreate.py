@@ -63,9 +63,14 @@ EVERY_WINDOW = MAX_ACTIONS  # a `reach` no orbit has: every window is a candidat
 # The walk's tolerance is a share of the whole value, but a move rebuilds one orbit: with M orbits
 # a share of the value is M times as large against what one orbit holds. Up to TOLERANCE_ORBITS
 # orbits the tolerance applies as given (tuned on the 9- and 15-orbit sets); beyond, it shrinks by
-# TOLERANCE_ORBITS / M. ONERA-500 (104 revolutions), 4000 steps from greedy, seeds 0-3: 175.48
-# mean with 0.01 as given, 175.64 with 0.002 (every seed higher), 175.77 with 0.001 (seeds 0, 1)
-# (docs/RESULTS.md, "The walk's tolerance per orbit").
+# sqrt(TOLERANCE_ORBITS / M) where every orbit walks at once, by TOLERANCE_ORBITS / M for the
+# one-lane walk. With one lane per step 16 / M was best: ONERA-500 (104 revolutions), 4000 steps
+# from greedy, 175.48 mean with 0.01 as given, 175.64 with 0.002, 175.77 with 0.001. Where every
+# orbit walks, each gives up at most 1/M of the walk's room (walk_choice), so 16 / M counts the
+# orbits twice: ONERA-500 at 30 s gives 176.20-176.29 with the square root (0.0039 used) against
+# 176.03-176.08 (0.0015), three seeds, ONERA-1000 299.53 against 299.06, and 21-200 / 42-120 at
+# fixed steps stay level (-0.02 % / -0.01 %, four and two seeds) (docs/RESULTS.md, "The tolerance
+# with the walk in every orbit").
 TOLERANCE_ORBITS = 16
 
 
@@ -537,18 +542,21 @@ def apply(schedule: Schedule, candidate: Candidate) -> Schedule:
     return schedule
 
 
-def orbit_tolerance(problem: Problem, tolerance) -> chex.Array:
+def orbit_tolerance(problem: Problem, tolerance, orbit_walk: bool = False) -> chex.Array:
     """[] float32: the walk's tolerance for this instance, `tolerance` times
-    min(1, TOLERANCE_ORBITS / orbits)."""
-    return jnp.float32(tolerance) * jnp.minimum(1.0, TOLERANCE_ORBITS / jnp.maximum(problem.num_orbits, 1).astype(jnp.float32))
+    min(1, sqrt(TOLERANCE_ORBITS / orbits)) with `orbit_walk` (static; every orbit walks at once),
+    min(1, TOLERANCE_ORBITS / orbits) without it (one walk lane per step)."""
+    share = TOLERANCE_ORBITS / jnp.maximum(problem.num_orbits, 1).astype(jnp.float32)
+    return jnp.float32(tolerance) * jnp.minimum(1.0, jnp.sqrt(share) if orbit_walk else share)
 
 
-def init_improve(problem: Problem, schedule: Schedule, tolerance=0.0) -> ImproveState:
-    """The pass's state at `schedule`, its walk's tolerance scaled to the orbit count (`orbit_tolerance`)."""
+def init_improve(problem: Problem, schedule: Schedule, tolerance=0.0, orbit_walk: bool = False) -> ImproveState:
+    """The pass's state at `schedule`, its walk's tolerance scaled to the orbit count (`orbit_tolerance`;
+    `orbit_walk`, static, as improve_steps is given it)."""
     value = schedule_value(problem, timeline(problem, schedule))
     zero = jnp.int32(0)
-    return ImproveState(schedule=schedule, value=value, best=schedule, best_value=value, tolerance=orbit_tolerance(problem, tolerance),
-                        accepted=zero, improved=zero)
+    return ImproveState(schedule=schedule, value=value, best=schedule, best_value=value,
+                        tolerance=orbit_tolerance(problem, tolerance, orbit_walk), accepted=zero, improved=zero)
 
 
 # A lane's value is the step's Marginals plus its gains, in float32, so a lane that changes nothing

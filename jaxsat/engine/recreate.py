@@ -36,8 +36,8 @@ class CompiledRecreate:
 _EXECUTABLES: dict = {}
 
 
-def _init(problems, schedules, tolerance):
-    return jax.vmap(init_improve, in_axes=(0, 0, None))(problems, schedules, tolerance)
+def _init(problems, schedules, tolerance, *, orbit_walk: bool = False):
+    return jax.vmap(partial(init_improve, orbit_walk=orbit_walk), in_axes=(0, 0, None))(problems, schedules, tolerance)
 
 
 def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate, every_orbit: bool = False,
@@ -64,7 +64,7 @@ def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, or
 
     evaluate = split_lanes(lanes_of, layout.lane_shards)
     tolerance = jax.ShapeDtypeStruct((), jnp.float32)
-    lowered = jax.jit(shard(layout, _init, (batch, batch, whole), batch)).lower(problems, schedules, tolerance)
+    lowered = jax.jit(shard(layout, partial(_init, orbit_walk=orbit_walk), (batch, batch, whole), batch)).lower(problems, schedules, tolerance)
     init, states = lowered.compile(), lowered.out_info
     step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate, every_orbit=every_orbit, span=span,
                          long_every=long_every, orbit_walk=orbit_walk),

@@ -304,7 +304,8 @@ def test_memory_labels_follow_the_batch_size():
 def test_a_time_limits_share_buys_more_labels_where_it_pays_for_them():
     """Under a time limit a sequenced batch gets more labels the longer its share (never fewer
     than the size rule, at most MAX_SHARE_LABELS, a multiple of 16); fewer per instance in a larger
-    batch or for more steps; an unsequenced batch keeps 48 (its slack is not the rounding)."""
+    batch or for more steps; an unsequenced batch never gets more than 48 (its slack is not the
+    rounding)."""
     from jaxsat.bound.lagrange import MAX_MEMORY_UNITS, MAX_SHARE_LABELS, memory_labels
 
     shape = (9, 32, 40, 8)  # 9-40's batch shape
@@ -488,6 +489,40 @@ def test_orbit_sums_add_in_orbit_order_whatever_the_padding():
                 left += float(v)
             assert float(orbit_sum(jnp.asarray(x))) == left
             assert float(orbit_sum(jnp.asarray(np.concatenate([x, np.zeros(5)])))) == left
+
+
+def test_a_short_share_buys_the_knapsack_fewer_labels_and_the_bound_stays_valid(tiny_pairs, monkeypatch):
+    """Under a time limit an unsequenced batch takes the most of KNAPSACK_LABELS whose labels' part
+    of its steps (KNAPSACK_LABEL_SECONDS per window and label) fits KNAPSACK_LABEL_SHARE of the
+    share, 48 without a limit or with a long share: fewer the shorter the share, the more
+    instances or steps; ONERA-500's shape at 10 s (a 1 s share) gets a handful. The DP runs with
+    what the rule gives, and the bound stays above the brute-force optima with one label."""
+    from jaxsat.bound import lagrange
+
+    onera = (104, 344, 504, 37)  # ONERA-500's batch shape
+    assert lagrange.memory_labels(onera, False) == lagrange.memory_labels(onera, False, 1, 1e4, 300) == lagrange.MEMORY_UNITS
+    shares = np.geomspace(0.01, 100.0, 40)
+    labels = [lagrange.memory_labels(onera, False, 1, share, 300) for share in shares]
+    assert labels == sorted(labels) and set(labels) <= set(lagrange.KNAPSACK_LABELS) and len(set(labels)) >= 5
+    for share, got in zip(shares, labels):
+        cost = 300 * lagrange.KNAPSACK_LABEL_SECONDS * onera[0] * onera[1] * (got + 1)
+        assert got == lagrange.KNAPSACK_LABELS[-1] or cost <= lagrange.KNAPSACK_LABEL_SHARE * share
+        finer = [x for x in lagrange.KNAPSACK_LABELS if x > got]
+        assert not finer or 300 * lagrange.KNAPSACK_LABEL_SECONDS * onera[0] * onera[1] * (min(finer) + 1) > lagrange.KNAPSACK_LABEL_SHARE * share
+    at_ten = lagrange.memory_labels(onera, False, 1, 1.0, 300)
+    assert 1 < at_ten < 16
+    assert lagrange.memory_labels(onera, False, 2, 1.0, 300) <= at_ten >= lagrange.memory_labels(onera, False, 1, 1.0, 600)
+    assert lagrange.memory_labels(onera, False, 2, 1.0, 300) < lagrange.memory_labels(onera, False, 1, 4.0, 300)
+
+    insts, optima = tiny_pairs
+    pick = [r for r in range(0, len(insts), 2) if not lagrange.any_sequenced([insts[r]])][:40]
+    batch = [insts[r] for r in pick]
+    monkeypatch.setattr(lagrange, "grid_step", lambda *_: None)  # the knapsack term
+    monkeypatch.setattr(lagrange, "KNAPSACK_LABEL_SECONDS", 1.0)  # so that any share buys one label
+    results = lagrange.lagrangian_bounds(batch, iterations=60, chunk=10, time_limit=60.0)
+    assert all(r.labels == 1 and r.orbit_term == "knapsack" for r in results)
+    bounds = np.array([r.bound for r in results])
+    assert np.all(bounds >= optima[pick] - 1e-9), np.flatnonzero(bounds < optima[pick] - 1e-9)
 
 
 def test_a_knapsack_batch_halves_its_step_by_the_steps_its_share_buys(tiny_pairs, monkeypatch):

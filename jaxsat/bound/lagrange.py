@@ -106,6 +106,20 @@ LABEL_WORK = 8e6
 MAX_SHARE_LABELS = 1536
 ORDERED_CELL_SECONDS = 4.5e-10
 SHARE_FILL = 0.7
+# An unsequenced batch's knapsack (ONERA's orbit term, an agile batch's warm-up) buys little with
+# its labels where memory is not what binds, and each label costs: ONERA-500, 300 steps from
+# greedy, 48 / 16 / 8 / 4 / 1 labels bound 182.80 / 182.78 / 182.85 / 182.85 / 182.85 at 14.9 /
+# 8.7 / - / 3.8 / 3.1 ms a step (ONERA-1000: 29.4 / 18.4 / - / 7.4 / 6.1 ms). So under a time limit it
+# takes the most of KNAPSACK_LABELS whose labels' part of the planned steps, estimated at
+# KNAPSACK_LABEL_SECONDS per window and label of the batch (the slope of those costs, 7-9 ns on 2
+# cores, 15-300 too), stays within KNAPSACK_LABEL_SHARE of the share; small instances (where memory
+# binds hard: the timed term's note in orbit_term) keep all 48. ONERA-500 at `--time-limit 10` (a 1 s
+# share): 48 labels, 40 steps, gap 8.16 %; 4 labels, 190 steps, 4.00 %; at 30 s 48 labels, 220 steps,
+# 3.58 %, 8 labels 610 steps, 3.56 % (bound 182.86 -> 182.70); docs/RESULTS.md "Fewer labels where
+# the share is short".
+KNAPSACK_LABELS = (48, 32, 16, 8, 4, 2, 1)
+KNAPSACK_LABEL_SECONDS = 8e-9
+KNAPSACK_LABEL_SHARE = 0.5
 # Steps without a lower bound (by more than MIN_GAIN of it) before the step size halves. Without
 # MIN_GAIN a step too large for a big instance kept finding tiny improvements and never halved
 # (ONERA-1000, 300 steps from its 30 s schedule: 20.8 % gap). Measured from the 10 s / 30 s
@@ -271,10 +285,15 @@ def memory_labels(shape: tuple[int, int, int, int], ordered: bool, batch: int = 
                   steps: int = 0) -> int:
     """The memory labels for a batch of `batch` instances of this padded shape (see LABEL_WORK), a
     multiple of 16; with the bound's `share` of a time limit (seconds) and its `steps`, as many
-    more as those steps can pay for (MAX_SHARE_LABELS)."""
+    more as those steps can pay for (MAX_SHARE_LABELS). An unsequenced batch keeps MEMORY_UNITS,
+    or under a time limit the most of KNAPSACK_LABELS whose part of the steps fits
+    KNAPSACK_LABEL_SHARE of the share (KNAPSACK_LABEL_SECONDS)."""
     m, w = shape[0], shape[1]
     if not ordered:
-        return MEMORY_UNITS
+        if share is None or steps <= 0:
+            return MEMORY_UNITS
+        afford = KNAPSACK_LABEL_SHARE * share / (steps * KNAPSACK_LABEL_SECONDS * batch * m * w)  # labels + 1
+        return next((labels for labels in KNAPSACK_LABELS if labels + 1 <= afford), KNAPSACK_LABELS[-1])
     fit = LABEL_WORK / (m * w * w)
     labels = int(min(MAX_MEMORY_UNITS, max(MEMORY_UNITS, fit // 16 * 16)))
     if share is not None and steps > 0:

@@ -745,7 +745,8 @@ def _batch(instances: Sequence[Instance], step: float | None = None, share: floa
     kernel = "ordered" if ordered else "timed" if grid is not None else "knapsack"
     split = devices if kernel in SPLIT_KERNELS else 1
     shape = batch_shape(instances, split)
-    labels = memory_labels(shape, ordered, len(instances), share, steps) if labels is None or not ordered else labels
+    # (labels from the unsplit shape: the same on any device count)
+    labels = memory_labels(batch_shape(instances), ordered, len(instances), share, steps) if labels is None or not ordered else labels
     grids: list[list[OrbitGrid] | None] = [None] * len(instances)
     pad = (1, 1, 1, 1, 1)
     if kernel == "timed":

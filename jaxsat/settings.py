@@ -91,7 +91,9 @@ class Settings:
     search_share: float = _setting(0.1, Rule(float, minimum=0, maximum=1, help=(
         "share of --time-limit the main tree search gets when an improvement pass follows (0: one simulation, "
         "so the greedy schedule starts the pass)")))
-    recreate_lanes: int = _setting(128, Rule(int, minimum=1, help="candidate moves per chain and step in the recreate pass (one batch)"))
+    recreate_lanes: int = _setting(0, Rule(int, minimum=0, help=(
+        "candidate moves per chain and step in the recreate pass (one batch); 0, the default: 256 on instances of "
+        "15 orbits or more, 128 below")))
     recreate_chains: int = _setting(2, Rule(int, minimum=1, help=(
         "independent recreate chains per instance (the best is kept); with several devices and one instance, "
         "chains keep every device busy without a collective per step")))

@@ -55,7 +55,7 @@ for _ in range({repeats}):
                       long_every={long_every}, reach={reach})
     wall = time.perf_counter() - t0
     seconds = r[0].seconds * len(insts)
-    rows.append({{"moves_per_s": {steps} * s.recreate_lanes * s.recreate_chains * len(insts) / seconds, "cpu_per_wall": r[0].cpu_per_wall,
+    rows.append({{"moves_per_s": sum(x.rollouts for x in r) / seconds, "lanes_used": r[0].lanes // s.recreate_chains, "cpu_per_wall": r[0].cpu_per_wall,
                  "pass_seconds": seconds, "call_seconds": wall}})
 print(json.dumps(rows))
 """
@@ -119,7 +119,7 @@ def main() -> int:
 
     reach = defaults.recreate_reach if args.reach is None else args.reach
     groups = LANE_GROUPS if args.lane_groups is None else args.lane_groups
-    print(f"recreate_lanes = {lanes}, recreate_chains = {chains}, recreate_span = {span}, recreate_long_every = {long_every}, "
+    print(f"recreate_lanes = {lanes or 'auto'}, recreate_chains = {chains}, recreate_span = {span}, recreate_long_every = {long_every}, "
           f"recreate_reach = {reach}, lane groups = {groups}")
     print("| set | instances | moves/s, 1 device | moves/s, 2 devices | ratio | CPU/wall, 1 device | CPU/wall, 2 devices |")
     print("|---|---|---|---|---|---|---|")

@@ -14,10 +14,12 @@ from jaxsat.core import recreate as rc
 from jaxsat.core.rollout import action_scores, rollout_seed
 from jaxsat.engine import recreate as engine_recreate
 from jaxsat.improve import recreate as improve_recreate
-from jaxsat.improve.recreate import auto_reach, most_open, recreate_pass, schedule_arrays
+from jaxsat.improve.recreate import auto_lanes, auto_reach, most_open, recreate_pass, schedule_arrays
+from jaxsat.memory import estimate
 from jaxsat.parallel.layout import choose_layout
 from jaxsat.problem import pad_instance, stack_problems
 from jaxsat.schedule import checked_document, realize, realize_orbit
+from jaxsat.settings import Settings
 
 from reference import brute_force_optimum, plain_greedy_windows, plain_recreate, random_tiny_instance
 
@@ -354,6 +356,34 @@ def test_the_automatic_reach_covers_the_most_windows_open_at_once(cases, monkeyp
         kinds.add(reach == rc.EVERY_WINDOW)
         kinds.add(max(counts) > 1)
     assert kinds == {True, False}  # both branches, and agile orbits with overlapping windows
+
+
+def test_the_automatic_lanes_follow_the_orbit_count(cases, monkeypatch):
+    """lanes 0 runs WIDE_LANES per chain on a bucket with WIDE_ORBITS orbits or more and
+    NARROW_LANES below: the same schedules as those lanes given, recorded in the result, and
+    counted by the memory guard."""
+    monkeypatch.setattr(improve_recreate, "WIDE_ORBITS", 3)
+    monkeypatch.setattr(improve_recreate, "NARROW_LANES", 4)
+    monkeypatch.setattr(improve_recreate, "WIDE_LANES", 8)
+    wide = [(i, w) for i, w in cases if i.num_orbits >= 3][:3]
+    narrow = [(i, w) for i, w in cases if i.num_orbits < 3][:3]
+    assert len(wide) == len(narrow) == 3
+    assert auto_lanes([i for i, _ in wide]) == 8 and auto_lanes([i for i, _ in narrow]) == 4
+    assert auto_lanes([wide[0][0], narrow[0][0]]) == 8  # a bucket takes its widest instance's
+    for group, lanes in ((wide, 8), (narrow, 4)):
+        insts, starts = [i for i, _ in group], [w for _, w in group]
+        auto = recreate_pass(insts, starts, lanes=0, steps=6, seed=4, tolerance=0.5, chains=2)
+        given = recreate_pass(insts, starts, lanes=lanes, steps=6, seed=4, tolerance=0.5, chains=2)
+        other = recreate_pass(insts, starts, lanes=12 - lanes, steps=6, seed=4, tolerance=0.5, chains=2)
+        assert [a.windows for a in auto] == [g.windows for g in given]
+        assert all(a.lanes == 2 * lanes and a.rollouts == 6 * 2 * lanes for a in auto)
+        assert [a.lanes for a in auto] != [o.lanes for o in other]
+    monkeypatch.setattr(improve_recreate, "WIDE_LANES", 1 << 16)  # large enough that the pass is the largest stage
+    monkeypatch.setattr(improve_recreate, "NARROW_LANES", 1 << 15)
+    tiny = Settings(simulations=1, batch_rollouts=1)
+    insts = [i for i, _ in wide]
+    assert estimate(insts, tiny) == estimate(insts, tiny.replace(recreate_lanes=1 << 16))
+    assert estimate(insts, tiny)[0] > estimate(insts, tiny.replace(recreate_lanes=1 << 15))[0]
 
 
 @pytest.fixture(scope="module")

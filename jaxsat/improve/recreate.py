@@ -40,6 +40,18 @@ AUTO_REACH = 0
 REACH_SLACK = 1.25
 REACH_STEP = 32
 REACH_SHARE = 0.25
+# The automatic lanes (`lanes` 0): WIDE_LANES candidate moves per chain and step where a bucket's
+# instances have WIDE_ORBITS orbits or more, NARROW_LANES below. With more orbits each orbit sees
+# fewer lanes a step (ONERA-500: 104 orbits, ~1.2 lanes each at 128), and there 256 was at or
+# above 128 at equal time on every shape measured: interleaved solves, ONERA-500 at 30 s +0.09 %
+# (4 seeds, 3 higher), at 10 s +0.07 % (2 seeds); ONERA-1000 at 30 s +0.05 %; 15-300 at 10 s and
+# 2 s per instance +0.11 % (every instance at 10 s); 21-200 and 42-120 at 10 s level. On 9-60 at
+# 10 s per instance it lost 0.06 % (worst file 99.74 % of its optimum against 99.93 %), so the
+# 9-orbit sets keep 128 (docs/RESULTS.md, "More lanes per chain from 15 orbits up").
+AUTO_LANES = 0
+NARROW_LANES = 128
+WIDE_LANES = 256
+WIDE_ORBITS = 15
 
 
 def most_open(inst: Instance) -> int:
@@ -51,6 +63,11 @@ def most_open(inst: Instance) -> int:
             # at each start x: windows started by x, less those whose latest start is before x
             most = max(most, int(np.max(np.searchsorted(start, start, side="right") - np.searchsorted(latest, start, side="left"))))
     return most
+
+
+def auto_lanes(instances: Sequence[Instance]) -> int:
+    """The lanes per chain `lanes` 0 stands for, for one bucket of `instances`."""
+    return WIDE_LANES if max(i.num_orbits for i in instances) >= WIDE_ORBITS else NARROW_LANES
 
 
 def auto_reach(instances: Sequence[Instance]) -> int:
@@ -124,6 +141,7 @@ def recreate_pass(
     devices busy without a collective per step, and the result is the same on any device count.
     `every_orbit`: a step may apply the best move of every orbit at once (core.recreate.improve_step);
     `orbit_walk` (with it): every orbit takes its own step of the walk, applied together.
+    `lanes`: candidate moves per chain and step (AUTO_LANES: `auto_lanes` of each bucket);
     `reach`: candidate windows per gap (core.recreate.recreate; AUTO_REACH: `auto_reach` of each
     bucket); `span`: the most observations a
     long move ruins (core.recreate.sample_move; 0: any slice), except on every `long_every`-th step
@@ -144,7 +162,8 @@ def recreate_pass(
         keys = layout.place(jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1 + r % chains)
                                        for i, r in zip(owner, rows)]))
         bucket_reach = auto_reach([instances[i] for i in members]) if reach == AUTO_REACH else reach
-        compiled, compile_s = compiled_recreate(problems, schedules, keys, lanes, completion, orbits_per_move, layout, every_orbit,
+        bucket_lanes = auto_lanes([instances[i] for i in members]) if lanes == AUTO_LANES else lanes
+        compiled, compile_s = compiled_recreate(problems, schedules, keys, bucket_lanes, completion, orbits_per_move, layout, every_orbit,
                                                 bucket_reach, span, long_every, orbit_walk)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()
@@ -181,7 +200,7 @@ def recreate_pass(
         host = jax.tree.map(np.asarray, states)
         for m, i in enumerate(members):
             chain = m * chains + int(np.argmax(host.best_value[m * chains: (m + 1) * chains]))  # the first of equals
-            results[i] = _finish(instances[i], starts[i], host, chain, done, lanes * chains, bucket_reach, seconds / len(members),
+            results[i] = _finish(instances[i], starts[i], host, chain, done, bucket_lanes * chains, bucket_reach, seconds / len(members),
                                  compile_s, busy)
     return results
 

@@ -191,6 +191,13 @@ def test_a_short_share_takes_a_coarser_grid(tiny_pairs, monkeypatch):
     # a quick warm-up leaves the timed steps the whole share, and there the finest buys them
     monkeypatch.setattr(lagrange, "TIMED_CELL_SECONDS", steps / work * 1.2)
     assert lagrange.grid_step(batch, share=5.0) == (coarser[0][0], coarser[0][1][0])
+    # ... and so does a warm-up whose knapsack takes fewer labels (memory_labels under a short
+    # share): one that at 48 labels fills its half of the share takes ~1/25 of it at 1 label
+    shape = lagrange.batch_shape(batch)
+    monkeypatch.setattr(lagrange, "KNAPSACK_CELL_SECONDS",
+                        lagrange.WARM_SHARE * 5.0 / (lagrange.WARM_STEPS * len(batch) * shape[0] * shape[1] * 49))
+    assert lagrange.grid_step(batch, share=5.0) == (coarser[0][0], coarser[0][1][0])
+    assert lagrange.grid_step(batch, share=5.0, labels=1) == finest
     monkeypatch.setattr(lagrange, "KNAPSACK_CELL_SECONDS", 0.0)
     assert lagrange.grid_step(batch, share=5.0) == finest
     monkeypatch.setattr(lagrange, "TIMED_CELL_SECONDS", 1.0)  # a timed step costs more than any share here

@@ -702,17 +702,18 @@ TIMED_CELL_SECONDS = 1.6e-8
 KNAPSACK_CELL_SECONDS = 2.6e-8
 
 
-def grid_step(instances: Sequence[Instance], share: float | None = None, devices: int = 1) -> tuple[float, int] | None:
+def grid_step(instances: Sequence[Instance], share: float | None = None, devices: int = 1,
+              labels: int = MEMORY_UNITS) -> tuple[float, int] | None:
     """(step, block) of the finest of GRID_STEPS whose time grids stay within GRID_WORK on every
     instance, swept in blocks of the batch's smallest gap; None where some observation plus setup
     is shorter than a step or every grid is too large. `share`: the bound's seconds under a time
     limit; then the finest such grid whose timed steps (estimated) fit SHARE_STEPS in the part the
-    warm-up leaves (estimated; the timed steps split over `devices`, SPLIT_KERNELS), else the
-    coarsest within GRID_WORK."""
+    warm-up leaves (estimated, its knapsack at `labels` memory labels: memory_labels; the timed
+    steps split over `devices`, SPLIT_KERNELS), else the coarsest within GRID_WORK."""
     chosen = None
     if share is not None:  # the seconds the timed steps get: what the warm-up (at most WARM_SHARE of it) leaves
         shape = batch_shape(instances)
-        warm = WARM_STEPS * KNAPSACK_CELL_SECONDS * len(instances) * shape[0] * shape[1] * (memory_labels(shape, False) + 1)
+        warm = WARM_STEPS * KNAPSACK_CELL_SECONDS * len(instances) * shape[0] * shape[1] * (labels + 1)
         share -= min(WARM_SHARE * share, warm)
     for step in GRID_STEPS:
         # A cheap look first (ONERA's 190 s windows): a window's states times half the windows
@@ -741,12 +742,12 @@ def _batch(instances: Sequence[Instance], step: float | None = None, share: floa
     this grid step instead, fixed_grid), else "knapsack"; `labels`: memory labels of a sequenced batch
     (default memory_labels, from the share and its `steps` where given)."""
     ordered = any_sequenced(instances)
-    grid = None if ordered else grid_step(instances, share, devices) if step is None else fixed_grid(instances, step)
+    # (labels from the unsplit shape: the same on any device count)
+    labels = memory_labels(batch_shape(instances), ordered, len(instances), share, steps) if labels is None or not ordered else labels
+    grid = None if ordered else grid_step(instances, share, devices, labels) if step is None else fixed_grid(instances, step)
     kernel = "ordered" if ordered else "timed" if grid is not None else "knapsack"
     split = devices if kernel in SPLIT_KERNELS else 1
     shape = batch_shape(instances, split)
-    # (labels from the unsplit shape: the same on any device count)
-    labels = memory_labels(batch_shape(instances), ordered, len(instances), share, steps) if labels is None or not ordered else labels
     grids: list[list[OrbitGrid] | None] = [None] * len(instances)
     pad = (1, 1, 1, 1, 1)
     if kernel == "timed":

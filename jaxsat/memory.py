@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 from .core.tree import tree_bytes
 from .errors import FlagError
-from .improve.recreate import auto_lanes
+from .improve.recreate import bucket_lanes
 from .instance import Instance
 from .problem import group_by_bucket
 from .settings import Settings
@@ -63,7 +63,7 @@ def estimate(instances: Sequence[Instance], settings: Settings) -> tuple[int, st
         main = search_bytes(shape, len(members), settings.simulations, settings.batch_rollouts)
         worst = max(worst, (main, f"the main search of {len(members)} instance(s) in bucket {shape}"))
         if settings.improve == "recreate":
-            lanes = settings.recreate_lanes or auto_lanes([instances[i] for i in members])  # (0: the automatic lanes)
+            lanes = bucket_lanes(settings.recreate_lanes, [instances[i] for i in members])
             need = recreate_bytes(shape, len(members) * settings.recreate_chains, lanes, settings.recreate_orbits)
             worst = max(worst, (need, f"the recreate pass of {len(members)} instance(s) in bucket {shape}"))
         if settings.improve == "orbits":

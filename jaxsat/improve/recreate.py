@@ -70,6 +70,11 @@ def auto_lanes(instances: Sequence[Instance]) -> int:
     return WIDE_LANES if max(i.num_orbits for i in instances) >= WIDE_ORBITS else NARROW_LANES
 
 
+def bucket_lanes(lanes: int, instances: Sequence[Instance]) -> int:
+    """The lanes per chain a bucket of `instances` runs for the setting `lanes` (AUTO_LANES: auto_lanes)."""
+    return auto_lanes(instances) if lanes == AUTO_LANES else lanes
+
+
 def auto_reach(instances: Sequence[Instance]) -> int:
     """The reach `reach` 0 stands for, for one bucket of `instances` (EVERY_WINDOW: every window)."""
     need = REACH_STEP * max(1, int(np.ceil(REACH_SLACK * max(most_open(i) for i in instances) / REACH_STEP)))
@@ -162,8 +167,8 @@ def recreate_pass(
         keys = layout.place(jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1 + r % chains)
                                        for i, r in zip(owner, rows)]))
         bucket_reach = auto_reach([instances[i] for i in members]) if reach == AUTO_REACH else reach
-        bucket_lanes = auto_lanes([instances[i] for i in members]) if lanes == AUTO_LANES else lanes
-        compiled, compile_s = compiled_recreate(problems, schedules, keys, bucket_lanes, completion, orbits_per_move, layout, every_orbit,
+        per_chain = bucket_lanes(lanes, [instances[i] for i in members])
+        compiled, compile_s = compiled_recreate(problems, schedules, keys, per_chain, completion, orbits_per_move, layout, every_orbit,
                                                 bucket_reach, span, long_every, orbit_walk)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()
@@ -200,7 +205,7 @@ def recreate_pass(
         host = jax.tree.map(np.asarray, states)
         for m, i in enumerate(members):
             chain = m * chains + int(np.argmax(host.best_value[m * chains: (m + 1) * chains]))  # the first of equals
-            results[i] = _finish(instances[i], starts[i], host, chain, done, bucket_lanes * chains, bucket_reach, seconds / len(members),
+            results[i] = _finish(instances[i], starts[i], host, chain, done, per_chain * chains, bucket_reach, seconds / len(members),
                                  compile_s, busy)
     return results
 

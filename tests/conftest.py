@@ -23,6 +23,9 @@ FIXTURES = Path(__file__).parent / "fixtures"
 OWN_CACHE = None if "JAXSAT_CACHE_DIR" in os.environ else tempfile.mkdtemp(prefix="jaxsat-test-cache-")
 if OWN_CACHE is not None:
     os.environ["JAXSAT_CACHE_DIR"] = OWN_CACHE
+# Tests monkeypatch module constants that shape the traced steps, which no key of the traced-program
+# cache can see: they trace every time (tests/test_compile_cache.py turns it on in a folder of its own).
+os.environ["JAXSAT_TRACE_CACHE"] = "0"
 
 # Start JAX's backend now, with its one CPU device: in-process CLI calls then keep that device
 # count whatever test runs first (multi-device runs are subprocesses: tests/test_parallel.py).
@@ -58,7 +61,7 @@ FILE_SECONDS = {
     "test_paper_regression.py": 42, "test_bad_input.py": 40, "test_baselines.py": 30, "test_bound.py": 30,
     "test_search.py": 25, "test_rollout.py": 20, "test_eosp.py": 15, "test_bench.py": 13,
     "test_same_schedules.py": 11, "test_recreate.py": 60, "test_search_bruteforce.py": 10, "test_tree.py": 8,
-    "test_replan.py": 70,
+    "test_replan.py": 70, "test_compile_cache.py": 30,
 }
 
 

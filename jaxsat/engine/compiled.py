@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 from jax.sharding import PartitionSpec
 
+from ..compile_cache import compile_traced
 from ..core.search import SearchConfig, batched_advance, evaluator, new_tree
 from ..parallel.layout import Layout, choose_layout, shard, split_lanes
 
@@ -58,11 +59,12 @@ def compiled_search(config: SearchConfig, problems, keys, layout: Layout | None 
     evaluate = split_lanes(evaluator(config.rollout_policy, kernel), layout.lane_shards)
 
     # Module globals looked up at call time, so a test can wrap them (chex.assert_max_traces).
-    lowered = jax.jit(shard(layout, partial(_new_trees, config=config), batch, batch)).lower(problems)
-    new_trees, trees = lowered.compile(), lowered.out_info
+    new_trees = compile_traced("search-trees", shard(layout, partial(_new_trees, config=config), batch, batch), problems,
+                               key=signature)
     scalar = jax.ShapeDtypeStruct((), jnp.int32)
     step = shard(layout, partial(_advance, config=config, evaluate=evaluate), (batch, batch, batch, whole, whole, whole), (batch, batch))
-    advance_exe = jax.jit(step).lower(problems, keys, trees, scalar, scalar, jax.ShapeDtypeStruct((), jnp.float32)).compile()
+    advance_exe = compile_traced("search-advance", step, problems, keys, new_trees.out_info, scalar, scalar,
+                                 jax.ShapeDtypeStruct((), jnp.float32), key=signature)
     _EXECUTABLES[signature] = CompiledSearch(new_trees, advance_exe, layout)
     return _EXECUTABLES[signature], time.perf_counter() - t0
 

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 from jax.sharding import PartitionSpec
 
+from ..compile_cache import compile_traced
 from ..core.recreate import EVERY_WINDOW, LONG_EVERY, LONG_SPAN, candidates, improve_steps, init_improve
 from ..parallel.layout import Layout, shard, split_lanes
 
@@ -64,12 +65,12 @@ def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, or
 
     evaluate = split_lanes(lanes_of, layout.lane_shards)
     tolerance = jax.ShapeDtypeStruct((), jnp.float32)
-    lowered = jax.jit(shard(layout, partial(_init, orbit_walk=orbit_walk), (batch, batch, whole), batch)).lower(problems, schedules, tolerance)
-    init, states = lowered.compile(), lowered.out_info
+    init = compile_traced("recreate-init", shard(layout, partial(_init, orbit_walk=orbit_walk), (batch, batch, whole), batch),
+                          problems, schedules, tolerance, key=signature)
     step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate, every_orbit=every_orbit, span=span,
                          long_every=long_every, orbit_walk=orbit_walk),
                  (batch, batch, batch, whole, whole, whole), batch)
     scalar = jax.ShapeDtypeStruct((), jnp.int32)
-    steps_exe = jax.jit(step).lower(problems, states, keys, scalar, scalar, scalar).compile()
+    steps_exe = compile_traced("recreate-steps", step, problems, init.out_info, keys, scalar, scalar, scalar, key=signature)
     _EXECUTABLES[signature] = CompiledRecreate(init, steps_exe, layout)
     return _EXECUTABLES[signature], time.perf_counter() - t0

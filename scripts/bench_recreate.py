@@ -31,7 +31,9 @@ sys.path.insert(0, str(ROOT))
 from jaxsat.provenance import runtime_info  # noqa: E402
 
 PASS = """
-import json, sys, time
+import json, os, sys, time
+if {pin} is not None:
+    os.sched_setaffinity(0, {pin})  # before JAX starts its threads: this process runs on these cores only
 import jax
 jax.config.update("jax_num_cpu_devices", {devices})
 sys.path.insert(0, {root!r})
@@ -62,10 +64,10 @@ print(json.dumps(rows))
 
 
 def run_pass(name: str, count: int, devices: int, steps: int, repeats: int, lanes: int, chains: int, span: int,
-             long_every: int, groups: int | None = None, reach: int = 0) -> list[dict]:
+             long_every: int, groups: int | None = None, reach: int = 0, pin: set[int] | None = None) -> list[dict]:
     code = textwrap.dedent(PASS.format(devices=devices, root=str(ROOT), name=name, count=count, steps=steps, repeats=repeats,
                                        lanes=lanes, chains=chains, span=span, long_every=long_every, groups=groups,
-                                       reach=reach))
+                                       reach=reach, pin=pin))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     if p.returncode != 0:
         raise SystemExit(p.stderr[-3000:])
@@ -105,6 +107,9 @@ def main() -> int:
                     help="core.recreate.LANE_GROUPS (default: the module's; results are the same, only the speed differs)")
     ap.add_argument("--counts", nargs="+", type=int, default=[1, 10], help="instances per batch")
     ap.add_argument("--no-solve", action="store_true", help="skip the whole-process solves")
+    ap.add_argument("--one-core", action="store_true",
+                    help="run the 1-device pass on one core (os.sched_setaffinity): device scaling with a core per "
+                         "device, where XLA's own threads would otherwise give one device both cores")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -125,12 +130,13 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|")
     for name in args.sets:
         for count in args.counts:
-            runs = {d: run_pass(name, count, d, args.steps, args.repeats, lanes, chains, span, long_every, groups, reach)
+            runs = {d: run_pass(name, count, d, args.steps, args.repeats, lanes, chains, span, long_every, groups, reach,
+                                pin={0} if args.one_core and d == 1 else None)
                     for d in (1, 2)}
             med = {d: {k: float(np.median([r[k] for r in rows])) for k in rows[0]} for d, rows in runs.items()}
             ratio = med[2]["moves_per_s"] / med[1]["moves_per_s"]
             row = {"set": name, "instances": count, "steps": args.steps, "repeats": args.repeats, "lanes": lanes, "chains": chains, "span": span, "long_every": long_every,
-                   "lane_groups": groups, "reach": reach, "one_device": med[1],
+                   "lane_groups": groups, "reach": reach, "one_device_cores": 1 if args.one_core else "all", "one_device": med[1],
                    "two_devices": med[2], "ratio": ratio, **runtime_info()}
             with open(args.out, "a") as f:
                 f.write(json.dumps(row) + "\n")

@@ -22,6 +22,9 @@ from typing import Any
 TRACED_FOLDER = "traced"  # beside JAX's entries in the cache folder
 TRACE_CACHE_ENV = "JAXSAT_TRACE_CACHE"  # "0" turns the traced-program cache off (the tests do)
 
+# JAX options that change what a trace produces (dtypes, random bits, precision): part of the key.
+TRACING_OPTIONS = ("jax_enable_x64", "jax_threefry_partitionable", "jax_default_prng_impl", "jax_default_matmul_precision",
+                   "jax_numpy_dtype_promotion", "jax_numpy_rank_promotion")
 _traced_dir: Path | None = None  # set by enable_compilation_cache; None: trace every time
 _source_digest: str | None = None
 
@@ -137,7 +140,7 @@ def _key_digest(name: str, key: tuple, in_tree, leaves: list) -> str:
 
     h = hashlib.sha256()
     devices = jax.devices()
-    parts = [name, repr(key), str(in_tree), _sources(), _versions(), jax.config.jax_enable_x64,
+    parts = [name, repr(key), str(in_tree), _sources(), _versions(), [getattr(jax.config, o, None) for o in TRACING_OPTIONS],
              [(d.platform, d.device_kind) for d in devices]]
     parts += [(tuple(x.shape), str(x.dtype), str(getattr(x, "sharding", None))) if hasattr(x, "shape") else repr(type(x))
               for x in leaves]

@@ -74,13 +74,17 @@ def test_a_traced_program_is_read_back_and_answers_as_the_function(traced_cache,
     assert compile_traced("scaled", fn, problem, x, key=("a",)).from_cache and len(traces) == 4
 
 
-def test_the_key_holds_the_sources(traced_cache, tiny_instances, monkeypatch):
+def test_the_key_holds_the_sources_and_the_tracing_options(traced_cache, tiny_instances, monkeypatch):
     """An edited checkout (another digest of the jaxsat sources) never reads the old program."""
     problem = jax.tree.map(jnp.asarray, pad_instance(tiny_instances[0], (8, 8, 8)))
     fn, traces = _counted(_scaled)
     compile_traced("scaled", fn, problem, jnp.float32(2.0))
     monkeypatch.setattr(compile_cache, "_source_digest", "another checkout")
     assert not compile_traced("scaled", fn, problem, jnp.float32(2.0)).from_cache and len(traces) == 2
+    # So do JAX's options that change a trace's random bits.
+    with jax.threefry_partitionable(not jax.config.jax_threefry_partitionable):
+        assert not compile_traced("scaled", fn, problem, jnp.float32(2.0)).from_cache and len(traces) == 3
+    assert compile_traced("scaled", fn, problem, jnp.float32(2.0)).from_cache and len(traces) == 3
 
 
 def test_off_it_traces_every_time_and_writes_nothing(tmp_path, tiny_instances):

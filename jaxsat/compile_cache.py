@@ -125,8 +125,8 @@ def compile_traced(name: str, fn: Callable, *args, key: tuple = ()) -> TracedExe
     try:
         blob = pickle.loads(path.read_bytes())
         program, out_tree = export.deserialize(bytearray(blob["program"])), pickle.loads(blob["out_tree"])
-    except (OSError, EOFError, ValueError, KeyError, TypeError, pickle.UnpicklingError, AttributeError, IndexError):
-        program = None  # absent or unreadable: trace it again and write it over
+    except Exception:  # absent, or unreadable in any way (a cut file, another format): trace it again, write it over
+        program = None
     from_cache = program is not None
     if program is None:
         program = export.export(jax.jit(flat))(*leaves)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import pickle
 from pathlib import Path
 
 import jax
@@ -68,10 +69,15 @@ def test_a_traced_program_is_read_back_and_answers_as_the_function(traced_cache,
     wider = jax.tree.map(jnp.asarray, pad_instance(tiny_instances[0], (8, 8, 9)))
     assert not compile_traced("scaled", fn, wider, x, key=("a",)).from_cache and len(traces) == 3
     assert len(list(traced_cache.glob("scaled-*.jaxtrace"))) == 3
-    # A damaged file is traced again and written over, then read.
+    # A damaged file is traced again and written over, then read: bytes that are no pickle, and a
+    # pickle whose program is cut short.
     files[0].write_bytes(b"not a program")
     assert not compile_traced("scaled", fn, problem, x, key=("a",)).from_cache and len(traces) == 4
     assert compile_traced("scaled", fn, problem, x, key=("a",)).from_cache and len(traces) == 4
+    blob = pickle.loads(files[0].read_bytes())
+    files[0].write_bytes(pickle.dumps({**blob, "program": blob["program"][: len(blob["program"]) // 2]}))
+    assert not compile_traced("scaled", fn, problem, x, key=("a",)).from_cache and len(traces) == 5
+    assert compile_traced("scaled", fn, problem, x, key=("a",)).from_cache and len(traces) == 5
 
 
 def test_the_key_holds_the_sources_and_the_tracing_options(traced_cache, tiny_instances, monkeypatch):

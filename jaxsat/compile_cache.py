@@ -65,11 +65,6 @@ def enable_compilation_cache(path: Path | None = None, traced: bool | None = Non
     return path
 
 
-def disable_traced_cache() -> None:
-    global _traced_dir
-    _traced_dir = None
-
-
 def _can_serialize() -> bool:
     try:  # jax.export's serialisation needs the flatbuffers package (a dependency of jaxsat)
         import flatbuffers  # noqa: F401

@@ -81,7 +81,8 @@ def test_a_traced_program_is_read_back_and_answers_as_the_function(traced_cache,
 
 
 def test_the_key_holds_the_sources_and_the_tracing_options(traced_cache, tiny_instances, monkeypatch):
-    """An edited checkout (another digest of the jaxsat sources) never reads the old program."""
+    """An edited checkout (another digest of the jaxsat sources), or another setting of a JAX option
+    that changes traces, never reads the old program."""
     problem = jax.tree.map(jnp.asarray, pad_instance(tiny_instances[0], (8, 8, 8)))
     fn, traces = _counted(_scaled)
     compile_traced("scaled", fn, problem, jnp.float32(2.0))
@@ -123,7 +124,7 @@ def test_the_solver_steps_read_back_give_the_same_schedules(traced_cache, tiny_i
         searched = Solver(config, seed=4).solve(instances)
         return [r.windows for r in passed], [s.document["orbits"] for s in searched]
 
-    compile_cache.disable_traced_cache()
+    enable_compilation_cache(traced_cache.parent, traced=False)
     plain = run()
     assert len(steps_traces) == 1 and len(advance_traces) == 1
     enable_compilation_cache(traced_cache.parent, traced=True)

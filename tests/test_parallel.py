@@ -55,9 +55,11 @@ def test_two_devices_equal_one_schedule_for_schedule():
 
 def test_recreate_pass_on_two_devices_equals_one():
     """The recreate pass in both layouts: 3 instances (split over the devices, one padded copy), 1
-    instance (its 45 lanes split 23 + 22 and gathered), 1 instance in 2 chains (one per device) and
-    3 instances with the walk in every orbit (the default pipeline's): the same schedules, values
-    and move counts as on one device at a fixed budget."""
+    instance (its 45 lanes split 23 + 22 and gathered), 1 instance in 2 chains (one per device,
+    each with its own copy of the instance; on one device the two share one), 3 instances in 2
+    chains (the chains of an instance share its copy on both device counts) and 3 instances with
+    the walk in every orbit (the default pipeline's): the same schedules, values and move counts as
+    on one device at a fixed budget."""
     out = _python("""
         import jax
         jax.config.update("jax_num_cpu_devices", 2)
@@ -66,7 +68,8 @@ def test_recreate_pass_on_two_devices_equals_one():
         from jaxsat.improve.recreate import recreate_pass
         insts = [generate_instance("9-10", i, 0) for i in range(3)]
         starts = [greedy_until(i, None)[0] for i in insts]
-        for group, chains, walk in ((slice(0, 3), 1, False), (slice(0, 1), 1, False), (slice(0, 1), 2, False), (slice(0, 3), 1, True)):
+        for group, chains, walk in ((slice(0, 3), 1, False), (slice(0, 1), 1, False), (slice(0, 1), 2, False), (slice(0, 3), 2, False),
+                                   (slice(0, 3), 1, True)):
             kw = dict(lanes=45, steps=30, seed=4, tolerance=0.02, chains=chains, every_orbit=walk, orbit_walk=walk)
             one = recreate_pass(insts[group], starts[group], devices=1, **kw)
             two = recreate_pass(insts[group], starts[group], devices=2, **kw)
@@ -86,7 +89,7 @@ def test_recreate_pass_on_two_devices_equals_one():
             assert (np.asarray(placed) == np.arange(rows * 3.0).reshape(rows, 3)).all()
         print("placed")
     """)
-    assert out.count("equal") == 4 and "placed" in out
+    assert out.count("equal") == 5 and "placed" in out
 
 
 def _schedules(folder: Path) -> dict:

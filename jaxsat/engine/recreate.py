@@ -25,9 +25,11 @@ from ..parallel.layout import Layout, shard, split_lanes
 
 @dataclass(frozen=True)
 class CompiledRecreate:
-    """init(problems, schedules) -> [K] ImproveState;
-    steps(problems, states, keys, first, stop, horizon) -> states after steps first..stop-1 of a
-    pass planned for `horizon` steps (the tolerance cools over it)."""
+    """init(problems [Q], schedules [Q], tolerance) -> [Q * G] ImproveState, each start repeated for
+    its G chains; steps(problems [Q], states [Q * G], keys [Q * G, 2], first, stop, horizon) ->
+    states after steps first..stop-1 of a pass planned for `horizon` steps (the tolerance cools
+    over it). Row q * G + g is chain g of problem q: the G chains of one instance read one copy of
+    it (its [M, W, W] setup and slew matrices are most of a bucket's memory)."""
 
     init: Callable
     steps: Callable
@@ -37,24 +39,35 @@ class CompiledRecreate:
 _EXECUTABLES: dict = {}
 
 
-def _init(problems, schedules, tolerance, *, orbit_walk: bool = False):
-    return jax.vmap(partial(init_improve, orbit_walk=orbit_walk), in_axes=(0, 0, None))(problems, schedules, tolerance)
+def _init(problems, schedules, tolerance, *, chains: int = 1, orbit_walk: bool = False):
+    states = jax.vmap(partial(init_improve, orbit_walk=orbit_walk), in_axes=(0, 0, None))(problems, schedules, tolerance)
+    return jax.tree.map(lambda x: jnp.repeat(x, chains, axis=0), states)
 
 
-def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate, every_orbit: bool = False,
+def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate, chains: int = 1, every_orbit: bool = False,
            span: int = LONG_SPAN, long_every: int = LONG_EVERY, orbit_walk: bool = False):
-    """The step the improver calls, chunk after chunk (tests wrap it in chex.assert_max_traces)."""
-    return jax.vmap(lambda p, s, k: improve_steps(p, s, k, first, stop, horizon, lanes, evaluate, every_orbit, span, long_every,
-                                                  orbit_walk))(problems, states, keys)
+    """The step the improver calls, chunk after chunk (tests wrap it in chex.assert_max_traces):
+    vmapped over the Q problems, and within each over its `chains` rows with the problem shared
+    (under shard_map, Q and the rows are this device's share; rows stay problem-major)."""
+    q = problems.task.shape[0]
+    by_problem = jax.tree.map(lambda x: x.reshape(q, chains, *x.shape[1:]), (states, keys))
+
+    def chains_of(p, s, k):
+        return jax.vmap(lambda s1, k1: improve_steps(p, s1, k1, first, stop, horizon, lanes, evaluate, every_orbit, span,
+                                                     long_every, orbit_walk))(s, k)
+
+    out = jax.vmap(chains_of)(problems, *by_problem)
+    return jax.tree.map(lambda x: x.reshape(q * chains, *x.shape[2:]), out)
 
 
 def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, orbits_per_move: int,
                       layout: Layout, every_orbit: bool = False, reach: int = EVERY_WINDOW,
-                      span: int = LONG_SPAN, long_every: int = LONG_EVERY, orbit_walk: bool = False) -> tuple[CompiledRecreate, float]:
-    """(the compiled pass for these shapes, compile seconds; 0 when reused). K is already padded
-    to `layout` (parallel/layout.py)."""
+                      span: int = LONG_SPAN, long_every: int = LONG_EVERY, orbit_walk: bool = False,
+                      chains: int = 1) -> tuple[CompiledRecreate, float]:
+    """(the compiled pass for these shapes, compile seconds; 0 when reused). Q (problems,
+    schedules) is already padded to `layout` (parallel/layout.py); `chains` rows per problem."""
     signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout, every_orbit, reach, span,
-                 long_every, orbit_walk)
+                 long_every, orbit_walk, chains)
     if signature in _EXECUTABLES:
         return _EXECUTABLES[signature], 0.0
     t0 = time.perf_counter()
@@ -65,9 +78,9 @@ def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, or
 
     evaluate = split_lanes(lanes_of, layout.lane_shards)
     tolerance = jax.ShapeDtypeStruct((), jnp.float32)
-    init = compile_traced("recreate-init", shard(layout, partial(_init, orbit_walk=orbit_walk), (batch, batch, whole), batch),
+    init = compile_traced("recreate-init", shard(layout, partial(_init, chains=chains, orbit_walk=orbit_walk), (batch, batch, whole), batch),
                           problems, schedules, tolerance, key=signature)
-    step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate, every_orbit=every_orbit, span=span,
+    step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate, chains=chains, every_orbit=every_orbit, span=span,
                          long_every=long_every, orbit_walk=orbit_walk),
                  (batch, batch, batch, whole, whole, whole), batch)
     scalar = jax.ShapeDtypeStruct((), jnp.int32)

@@ -159,17 +159,21 @@ def recreate_pass(
     spent, left = 0.0, len(instances)
     for bucket, members in groups.items():
         # Row r holds chain r % chains of member r // chains (rows past that are layout padding).
-        layout = choose_layout(len(members) * chains, devices)
-        rows = pad_rows(list(range(len(members) * chains)), layout.padded)
-        owner = [members[r // chains] for r in rows]
+        # The rows of one copy of an instance: all its chains where the members alone fill the
+        # devices, one where the chains are what keeps the devices busy (a lone instance).
+        shared = chains if len(members) >= devices else 1
+        layout = choose_layout(len(members) * chains // shared, devices)
+        copies = pad_rows(list(range(len(members) * chains // shared)), layout.padded)
+        rows = [c * shared + g for c in copies for g in range(shared)]
+        owner = [members[c * shared // chains] for c in copies]
         problems = layout.place(stack_problems([pad_instance(instances[i], bucket) for i in owner]))
         schedules = layout.place(jax.tree.map(lambda *x: np.stack(x), *[schedule_arrays(instances[i], starts[i], bucket) for i in owner]))
-        keys = layout.place(jnp.stack([jax.random.fold_in(instance_key(seed, instances[i].name), 1 + r % chains)
-                                       for i, r in zip(owner, rows)]))
+        keys = layout.place(jnp.stack([jax.random.fold_in(instance_key(seed, instances[members[r // chains]].name), 1 + r % chains)
+                                       for r in rows]))
         bucket_reach = auto_reach([instances[i] for i in members]) if reach == AUTO_REACH else reach
         per_chain = bucket_lanes(lanes, [instances[i] for i in members])
         compiled, compile_s = compiled_recreate(problems, schedules, keys, per_chain, completion, orbits_per_move, layout, every_orbit,
-                                                bucket_reach, span, long_every, orbit_walk)
+                                                bucket_reach, span, long_every, orbit_walk, shared)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()
         states = compiled.init(problems, schedules, jnp.float32(tolerance))

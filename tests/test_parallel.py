@@ -68,7 +68,7 @@ def test_recreate_pass_on_two_devices_equals_one():
         from jaxsat.improve.recreate import recreate_pass
         insts = [generate_instance("9-10", i, 0) for i in range(3)]
         starts = [greedy_until(i, None)[0] for i in insts]
-        for group, chains, walk in ((slice(0, 3), 1, False), (slice(0, 1), 1, False), (slice(0, 1), 2, False), (slice(0, 3), 2, False),
+        for group, chains, walk in ((slice(0, 3), 1, False), (slice(0, 1), 1, False), (slice(0, 1), 2, True), (slice(0, 3), 2, True),
                                    (slice(0, 3), 1, True)):
             kw = dict(lanes=45, steps=30, seed=4, tolerance=0.02, chains=chains, every_orbit=walk, orbit_walk=walk)
             one = recreate_pass(insts[group], starts[group], devices=1, **kw)
@@ -90,6 +90,34 @@ def test_recreate_pass_on_two_devices_equals_one():
         print("placed")
     """)
     assert out.count("equal") == 5 and "placed" in out
+
+
+def test_recreate_pass_on_three_devices_equals_one():
+    """Fewer instances than devices: 2 instances in 2 chains on 3 devices share a copy per instance
+    as on one device ([2, 2] nested, their lanes split over the devices), and a lone instance runs
+    a chain per device; both give the one-device schedules and move counts at a fixed budget."""
+    out = _python("""
+        import jax
+        jax.config.update("jax_num_cpu_devices", 3)
+        from jaxsat.generate import generate_instance
+        from jaxsat.baselines.greedy import greedy_until
+        from jaxsat.improve.recreate import chains_per_copy, recreate_pass
+        from jaxsat.problem import bucket_shape
+        assert (chains_per_copy(2, 2, 3), chains_per_copy(1, 2, 3), chains_per_copy(1, 2, 1)) == (2, 1, 2)
+        insts = [generate_instance("9-10", i, 0) for i in range(2)]
+        shape = tuple(max(d) for d in zip(*(bucket_shape(i) for i in insts)))
+        starts = [greedy_until(i, None)[0] for i in insts]
+        for group in (slice(0, 2), slice(0, 1)):
+            kw = dict(lanes=45, steps=30, seed=4, tolerance=0.02, chains=2, every_orbit=True, orbit_walk=True, shape=shape)
+            one = recreate_pass(insts[group], starts[group], devices=1, **kw)
+            three = recreate_pass(insts[group], starts[group], devices=3, **kw)
+            for a, b in zip(one, three):
+                assert a.windows == b.windows and a.value == b.value, a
+                assert (a.accepted, a.improved, a.steps) == (b.accepted, b.improved, b.steps)
+            assert all(a.value > a.start_value for a in one)
+            print(len(one), "equal")
+    """)
+    assert out.count("equal") == 2
 
 
 def _schedules(folder: Path) -> dict:

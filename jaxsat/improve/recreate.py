@@ -118,6 +118,20 @@ def schedule_arrays(inst: Instance, windows: list[list[int]], shape: tuple[int, 
     return Schedule(seq=seq, length=length)
 
 
+def chains_per_copy(members: int, chains: int, devices: int) -> int:
+    """How many chains of an instance read one copy of its arrays (its rows of the batch, nested
+    [copies, chains per copy]): all of them, except for a lone instance on several devices, whose
+    chains are what keeps the devices busy (a chain per device, each with its own copy). Ten 21-120
+    instances in 2 chains run ~1.2x the moves on two devices with one copy each as with one per
+    chain (docs/RESULTS.md, "Every core (goal 5)"): the setup and slew matrices are most of a
+    bucket's memory. Not "share where the members fill the devices": float32 rounds a little
+    differently nested [Q, G] than flat [Q * G] (one ulp of a value, then other moves), and 2..D-1
+    members on D devices would then run nested on one device and flat on D; here they run nested
+    on both, their lanes split over the devices ("lanes" layout), so the schedules stay the same
+    on any device count."""
+    return 1 if members == 1 and devices > 1 else chains
+
+
 def recreate_pass(
     instances: Sequence[Instance],
     starts: Sequence[list[list[int]]],
@@ -159,9 +173,7 @@ def recreate_pass(
     spent, left = 0.0, len(instances)
     for bucket, members in groups.items():
         # Row r holds chain r % chains of member r // chains (rows past that are layout padding).
-        # The rows of one copy of an instance: all its chains where the members alone fill the
-        # devices, one where the chains are what keeps the devices busy (a lone instance).
-        shared = chains if len(members) >= devices else 1
+        shared = chains_per_copy(len(members), chains, devices)
         layout = choose_layout(len(members) * chains // shared, devices)
         copies = pad_rows(list(range(len(members) * chains // shared)), layout.padded)
         rows = [c * shared + g for c in copies for g in range(shared)]

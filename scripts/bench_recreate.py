@@ -44,6 +44,9 @@ from jaxsat.settings import Settings
 import jaxsat.core.recreate
 if {groups} is not None:
     jaxsat.core.recreate.LANE_GROUPS = {groups}
+if {copy_per_chain}:
+    import jaxsat.improve.recreate
+    jaxsat.improve.recreate.chains_per_copy = lambda members, chains, devices: 1  # the layout before shared copies
 s = Settings(recreate_lanes={lanes}, recreate_chains={chains})
 insts = instances_of({name!r}, {count})
 starts = [greedy_until(i, None)[0] for i in insts]
@@ -64,10 +67,11 @@ print(json.dumps(rows))
 
 
 def run_pass(name: str, count: int, devices: int, steps: int, repeats: int, lanes: int, chains: int, span: int,
-             long_every: int, groups: int | None = None, reach: int = 0, pin: set[int] | None = None) -> list[dict]:
+             long_every: int, groups: int | None = None, reach: int = 0, pin: set[int] | None = None,
+             copy_per_chain: bool = False) -> list[dict]:
     code = textwrap.dedent(PASS.format(devices=devices, root=str(ROOT), name=name, count=count, steps=steps, repeats=repeats,
                                        lanes=lanes, chains=chains, span=span, long_every=long_every, groups=groups,
-                                       reach=reach, pin=pin))
+                                       reach=reach, pin=pin, copy_per_chain=copy_per_chain))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     if p.returncode != 0:
         raise SystemExit(p.stderr[-3000:])
@@ -110,6 +114,9 @@ def main() -> int:
     ap.add_argument("--one-core", action="store_true",
                     help="run the 1-device pass on one core (os.sched_setaffinity): device scaling with a core per "
                          "device, where XLA's own threads would otherwise give one device both cores")
+    ap.add_argument("--copy-per-chain", action="store_true",
+                    help="give every chain its own copy of its instance, as before the chains shared one "
+                         "(improve.recreate.chains_per_copy); results are the same at these steps, only the speed differs")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -131,12 +138,13 @@ def main() -> int:
     for name in args.sets:
         for count in args.counts:
             runs = {d: run_pass(name, count, d, args.steps, args.repeats, lanes, chains, span, long_every, groups, reach,
-                                pin={0} if args.one_core and d == 1 else None)
+                                pin={0} if args.one_core and d == 1 else None, copy_per_chain=args.copy_per_chain)
                     for d in (1, 2)}
             med = {d: {k: float(np.median([r[k] for r in rows])) for k in rows[0]} for d, rows in runs.items()}
             ratio = med[2]["moves_per_s"] / med[1]["moves_per_s"]
             row = {"set": name, "instances": count, "steps": args.steps, "repeats": args.repeats, "lanes": lanes, "chains": chains, "span": span, "long_every": long_every,
-                   "lane_groups": groups, "reach": reach, "one_device_cores": 1 if args.one_core else "all", "one_device": med[1],
+                   "lane_groups": groups, "reach": reach, "one_device_cores": 1 if args.one_core else "all",
+                   "copies": "per chain" if args.copy_per_chain else "per instance", "one_device": med[1],
                    "two_devices": med[2], "ratio": ratio, **runtime_info()}
             with open(args.out, "a") as f:
                 f.write(json.dumps(row) + "\n")

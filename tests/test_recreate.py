@@ -455,3 +455,36 @@ def test_same_seed_same_schedules_and_the_seed_matters(cases):
     # An instance alone gets what it gets in the batch (keys by name, not by position).
     alone = recreate_pass(instances[3:4], empty[3:4], lanes=4, steps=6, seed=5)
     assert alone[0].windows == a[3].windows
+
+
+def test_values_are_the_same_bits_in_any_batch():
+    """`Marginals.base` and `schedule_value` sum per-task terms (`profit_sum`): the same bits for
+    an instance alone and in a batch of two, where a float32 jnp.sum came out an ulp apart on this
+    21-120 instance's base (so its schedules differed between 1 and 2 devices); and within the
+    fixed-point grid of the float64 sum."""
+    from jaxsat.baselines.greedy import greedy_windows
+    from jaxsat.generate import generate_instance
+    from jaxsat.problem import bucket_shape
+
+    inst = generate_instance("21-120", 0, 0)
+    shape = bucket_shape(inst)
+    problem = pad_instance(inst, shape)
+    schedule = jax.tree.map(jnp.asarray, schedule_arrays(inst, greedy_windows(inst), shape))
+
+    def values(p, s):
+        line = rc.timeline(p, s)
+        return rc.marginals(p, s, line.fail).base, rc.schedule_value(p, line)
+
+    batched = jax.jit(jax.vmap(values))
+    two = batched(stack_problems([problem] * 2), jax.tree.map(lambda x: jnp.stack([x, x]), schedule))
+    one = batched(stack_problems([problem]), jax.tree.map(lambda x: x[None], schedule))
+    for a, b in zip(two, one):
+        assert np.array_equal(np.asarray(a)[0], np.asarray(b)[0]) and np.array_equal(np.asarray(a)[1], np.asarray(b)[0])
+    base, value = np.asarray(one[0][0], np.float64), float(one[1][0])
+    line = jax.jit(rc.timeline)(problem, schedule)
+    fail = np.asarray(line.fail, np.float64)
+    profit = np.asarray(problem.profit, np.float64)
+    others = np.array([np.prod(np.delete(fail, k, axis=0), axis=0) for k in range(fail.shape[0])])
+    grid = len(profit) * profit.max() / 2**29  # the fixed-point grid, at most (rounding half of it per term)
+    assert np.allclose(base, (profit * (1 - others)).sum(axis=1), rtol=1e-6, atol=len(profit) * grid)
+    assert value == pytest.approx(expected_value(inst, greedy_windows(inst)), rel=1e-5)

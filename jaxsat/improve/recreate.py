@@ -124,11 +124,11 @@ def chains_per_copy(members: int, chains: int, devices: int) -> int:
     chains are what keeps the devices busy (a chain per device, each with its own copy). Ten 21-120
     instances in 2 chains run ~1.2x the moves on two devices with one copy each as with one per
     chain (docs/RESULTS.md, "Every core (goal 5)"): the setup and slew matrices are most of a
-    bucket's memory. Not "share where the members fill the devices": float32 rounds a little
-    differently nested [Q, G] than flat [Q * G] (one ulp of a value, then other moves), and 2..D-1
-    members on D devices would then run nested on one device and flat on D; here they run nested
-    on both, their lanes split over the devices ("lanes" layout), so the schedules stay the same
-    on any device count."""
+    bucket's memory. Not "share where the members fill the devices": 2..D-1 members on D devices
+    would then run nested [Q, G] on one device and flat [Q * G] on D; here they run nested on both,
+    their lanes split over the devices ("lanes" layout). The values are summed so that no batch
+    shape changes their bits (`core.recreate.profit_sum`; a float32 sum once differed by an ulp
+    between a nested and a flat batch), and the layout does not lean on that alone."""
     return 1 if members == 1 and devices > 1 else chains
 
 

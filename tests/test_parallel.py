@@ -53,6 +53,21 @@ def test_two_devices_equal_one_schedule_for_schedule():
     assert out.count("equal") == 2
 
 
+# The recreate pass at a fixed budget on 1 and on `devices` devices, compared result for result
+# (prepended to the subprocess code of the tests below; returns the one-device results).
+SAME_PASS = """
+def same_pass(insts, starts, devices, **kw):
+    from jaxsat.improve.recreate import recreate_pass  # here: the device count is set before jaxsat is imported
+    one = recreate_pass(insts, starts, devices=1, **kw)
+    many = recreate_pass(insts, starts, devices=devices, **kw)
+    for a, b in zip(one, many):
+        assert a.windows == b.windows and a.value == b.value, a
+        assert (a.accepted, a.improved, a.steps) == (b.accepted, b.improved, b.steps)
+    print(len(one), "equal")
+    return one
+"""
+
+
 def test_recreate_pass_on_two_devices_equals_one():
     """The recreate pass in both layouts: 3 instances (split over the devices, one padded copy), 1
     instance (its 45 lanes split 23 + 22 and gathered), 1 instance in 2 chains (one per device,
@@ -60,24 +75,18 @@ def test_recreate_pass_on_two_devices_equals_one():
     chains (the chains of an instance share its copy on both device counts) and 3 instances with
     the walk in every orbit (the default pipeline's): the same schedules, values and move counts as
     on one device at a fixed budget."""
-    out = _python("""
+    out = _python(SAME_PASS + textwrap.dedent("""
         import jax
         jax.config.update("jax_num_cpu_devices", 2)
         from jaxsat.generate import generate_instance
         from jaxsat.baselines.greedy import greedy_until
-        from jaxsat.improve.recreate import recreate_pass
         insts = [generate_instance("9-10", i, 0) for i in range(3)]
         starts = [greedy_until(i, None)[0] for i in insts]
         for group, chains, walk in ((slice(0, 3), 1, False), (slice(0, 1), 1, False), (slice(0, 1), 2, True), (slice(0, 3), 2, True),
                                    (slice(0, 3), 1, True)):
-            kw = dict(lanes=45, steps=30, seed=4, tolerance=0.02, chains=chains, every_orbit=walk, orbit_walk=walk)
-            one = recreate_pass(insts[group], starts[group], devices=1, **kw)
-            two = recreate_pass(insts[group], starts[group], devices=2, **kw)
-            for a, b in zip(one, two):
-                assert a.windows == b.windows and a.value == b.value, a
-                assert (a.accepted, a.improved, a.steps) == (b.accepted, b.improved, b.steps)
+            one = same_pass(insts[group], starts[group], 2, lanes=45, steps=30, seed=4, tolerance=0.02, chains=chains,
+                            every_orbit=walk, orbit_walk=walk)
             assert any(a.value > a.start_value for a in one)
-            print(len(one), "equal")
         # Layout.place puts a batch where the executables take it, once: split by rows over the
         # two devices ("instances"), or a whole copy on each ("lanes").
         import numpy as np
@@ -88,7 +97,7 @@ def test_recreate_pass_on_two_devices_equals_one():
             assert [s.data.shape[0] for s in placed.addressable_shards] == [per_device, per_device]
             assert (np.asarray(placed) == np.arange(rows * 3.0).reshape(rows, 3)).all()
         print("placed")
-    """)
+    """))
     assert out.count("equal") == 5 and "placed" in out
 
 
@@ -96,27 +105,22 @@ def test_recreate_pass_on_three_devices_equals_one():
     """Fewer instances than devices: 2 instances in 2 chains on 3 devices share a copy per instance
     as on one device ([2, 2] nested, their lanes split over the devices), and a lone instance runs
     a chain per device; both give the one-device schedules and move counts at a fixed budget."""
-    out = _python("""
+    out = _python(SAME_PASS + textwrap.dedent("""
         import jax
         jax.config.update("jax_num_cpu_devices", 3)
         from jaxsat.generate import generate_instance
         from jaxsat.baselines.greedy import greedy_until
-        from jaxsat.improve.recreate import chains_per_copy, recreate_pass
+        from jaxsat.improve.recreate import chains_per_copy
         from jaxsat.problem import bucket_shape
         assert (chains_per_copy(2, 2, 3), chains_per_copy(1, 2, 3), chains_per_copy(1, 2, 1)) == (2, 1, 2)
         insts = [generate_instance("9-10", i, 0) for i in range(2)]
         shape = tuple(max(d) for d in zip(*(bucket_shape(i) for i in insts)))
         starts = [greedy_until(i, None)[0] for i in insts]
         for group in (slice(0, 2), slice(0, 1)):
-            kw = dict(lanes=45, steps=30, seed=4, tolerance=0.02, chains=2, every_orbit=True, orbit_walk=True, shape=shape)
-            one = recreate_pass(insts[group], starts[group], devices=1, **kw)
-            three = recreate_pass(insts[group], starts[group], devices=3, **kw)
-            for a, b in zip(one, three):
-                assert a.windows == b.windows and a.value == b.value, a
-                assert (a.accepted, a.improved, a.steps) == (b.accepted, b.improved, b.steps)
+            one = same_pass(insts[group], starts[group], 3, lanes=45, steps=30, seed=4, tolerance=0.02, chains=2,
+                            every_orbit=True, orbit_walk=True, shape=shape)
             assert all(a.value > a.start_value for a in one)
-            print(len(one), "equal")
-    """)
+    """))
     assert out.count("equal") == 2
 
 

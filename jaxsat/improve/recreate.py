@@ -174,8 +174,9 @@ def recreate_pass(
     for bucket, members in groups.items():
         # Row r holds chain r % chains of member r // chains (rows past that are layout padding).
         shared = chains_per_copy(len(members), chains, devices)
-        layout = choose_layout(len(members) * chains // shared, devices)
-        copies = pad_rows(list(range(len(members) * chains // shared)), layout.padded)
+        real_copies = len(members) * chains // shared
+        layout = choose_layout(real_copies, devices)
+        copies = pad_rows(list(range(real_copies)), layout.padded)
         rows = [c * shared + g for c in copies for g in range(shared)]
         owner = [members[c * shared // chains] for c in copies]
         problems = layout.place(stack_problems([pad_instance(instances[i], bucket) for i in owner]))

@@ -74,6 +74,30 @@ def test_fast_kernel_equals_reference(problems, policy):
         np.testing.assert_array_equal(np.asarray(fast(problem, mid, keys)), np.asarray(reference(problem, mid, keys)))
 
 
+def test_lane_values_are_the_same_bits_in_any_batch(problems):
+    """A lane's rollout value does not depend on how many lanes run beside it: the lanes layout
+    runs ceil(B / D) of an expansion's B lanes per device, and the tree compares their values. A
+    float32 jnp.sum over tasks rounded by the batch: on a 300-task instance most of 23 lanes came
+    out an ulp apart from the same lanes among 64 (`core.sums.profit_sum` now)."""
+    problem = problems[-1]  # 15-300: sums over 300 tasks
+    fast = jax.jit(partial(batch_rollout_values, policy="density"))
+    keys = jax.random.split(jax.random.PRNGKey(7), 64)
+    state = env.init(problem)
+    full = np.asarray(fast(problem, state, keys))
+    for lanes in (1, 2, 23, 32):
+        np.testing.assert_array_equal(np.asarray(fast(problem, state, keys[:lanes])), full[:lanes])
+    # The value itself, of random failure products, in batches of several sizes and alone.
+    fail = jax.random.uniform(jax.random.PRNGKey(1), (16, problem.profit.shape[0]))
+    value = jax.jit(jax.vmap(env.value, in_axes=(None, 0)))
+    states = jax.vmap(lambda f: state.replace(fail=f))(fail)
+    alone = np.array([float(jax.jit(env.value)(problem, state.replace(fail=f))) for f in fail])
+    for size in (1, 3, 8, 16):
+        first = jax.tree.map(lambda x, n=size: x[:n], states)
+        np.testing.assert_array_equal(np.asarray(value(problem, first)), alone[:size])
+    exact = np.sum(np.asarray(problem.profit, np.float64) * (1 - np.asarray(fail, np.float64)), axis=1)
+    np.testing.assert_allclose(alone, exact, rtol=2e-6)
+
+
 def test_density_rollouts_fill_orbits_better_than_uniform():
     # The reason for the default policy: on a dense 9-60 instance uniform rollouts leave most of
     # each orbit's budget unused.

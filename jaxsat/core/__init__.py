@@ -4,6 +4,8 @@ env (the step over the window graph) -> rollout (the random stream, policies, th
 rollout) -> kernel (the fused B-lane rollout) -> tree (the array tree and its backup) -> variants
 (avg / max / rollout: how the tree is read) -> search (select, expand, evaluate, back up; vmapped at
 one edge). Devices, compilation and time limits live in `jaxsat.engine` and `jaxsat.parallel`.
+sums holds the two sums whose bits must not depend on the batch (over tasks, over an expansion's
+lanes), so that 1 and D devices give the same trees. recreate is the improver's step.
 """
 
 from .env import State

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from ..problem import Problem
 from .arrays import array_dataclass
+from .sums import profit_sum
 
 
 @array_dataclass
@@ -130,5 +131,6 @@ def step(problem: Problem, state: State, action: chex.Array) -> State:
 
 
 def value(problem: Problem, state: State) -> chex.Array:
-    """Expected profit so far: sum_i w_i (1 - fail_i)."""
-    return jnp.sum(problem.profit * (1.0 - state.fail))
+    """Expected profit so far: sum_i w_i (1 - fail_i), the same bits in any batch (`profit_sum`):
+    the lanes of one expansion run on one device or split over several, and the tree compares them."""
+    return profit_sum(problem, problem.profit * (1.0 - state.fail))

@@ -46,6 +46,7 @@ import jax.numpy as jnp
 from ..problem import MAX_ACTIONS, Problem
 from .arrays import array_dataclass
 from .rollout import choose_by_policy, density, rollout_seed, scores_of
+from .sums import profit_sum
 
 SMALL_SPAN = 3  # half the moves ruin at most this many observations (fine moves)
 # ... and the other half at most this many (0: any slice of the orbit). A step's lanes run as one
@@ -236,22 +237,6 @@ def timeline(problem: Problem, schedule: Schedule) -> Timeline:
     begin, finish, memory, energy, slew_in, fail, slack = jax.vmap(orbit_timeline, in_axes=(None, 0, 0, 0, None))(
         problem, jnp.arange(m), schedule.seq, schedule.length, jnp.max(schedule.length))
     return Timeline(begin=begin, finish=finish, memory=memory, energy=energy, slew_in=slew_in, fail=fail, slack=slack)
-
-
-def profit_sum(problem: Problem, terms: chex.Array) -> chex.Array:
-    """Sum over the last axis ([..., N] -> [...]) of per-task `terms` in [0, w_i], the same bits in
-    any batch: each term is rounded to a multiple of 2^-s, s chosen so that N * max w fits in 2^30
-    (from the exponent alone, exact), and the multiples are summed as int32, whose addition is
-    associative. A float32 jnp.sum rounds by how XLA vectorises it, and that changes with the
-    batch around it: one 21-120 instance's `Marginals.base` came out an ulp apart in a batch of
-    two and a batch of one, so its schedules differed between 1 and 2 devices (and between a
-    nested and a flat batch of chains). The grid, N * max w / 2^30 (1e-6 for 120 tasks of profit
-    <= 10), is finer than float32's ulp of such a sum (6e-5 at 585)."""
-    n = terms.shape[-1]
-    _, exponent = jnp.frexp(jnp.maximum(n * jnp.max(problem.profit), 1.0))  # n * max w < 2^exponent
-    scale = jnp.ldexp(jnp.float32(1.0), 30 - exponent)
-    grid = jnp.round(terms * scale).astype(jnp.int32)
-    return jnp.sum(grid, axis=-1).astype(jnp.float32) / scale
 
 
 def schedule_value(problem: Problem, line: Timeline) -> chex.Array:

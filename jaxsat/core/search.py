@@ -42,6 +42,7 @@ from . import env
 from .arrays import array_dataclass
 from .kernel import batch_rollout_values
 from .rollout import POLICIES, end_when_stuck, reference_rollout_values, rollout
+from .sums import lane_sum
 from .tree import NO_NODE, Tree, add_child, backup, init_tree, node_state, path_actions
 from .variants import VARIANTS, Variant, variant
 
@@ -155,7 +156,7 @@ def simulate(problem: Problem, key: chex.PRNGKey, config: SearchConfig, evaluate
     lane_keys = jax.random.split(rollout_key, config.batch_rollouts)
     values = evaluate(problem, node_state(tree, leaf), lane_keys)
     best = jnp.argmax(values)
-    tree = backup(tree, leaf, config.batch_rollouts, jnp.sum(values), values[best], lane_keys[best])
+    tree = backup(tree, leaf, config.batch_rollouts, lane_sum(values), values[best], lane_keys[best])
     if config.commit_every and rules.uses_tree:
         tree = commit(tree, rules, due=(sim + 1) % config.commit_every == 0)
     return tree

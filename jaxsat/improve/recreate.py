@@ -127,7 +127,7 @@ def chains_per_copy(members: int, chains: int, devices: int) -> int:
     bucket's memory. Not "share where the members fill the devices": 2..D-1 members on D devices
     would then run nested [Q, G] on one device and flat [Q * G] on D; here they run nested on both,
     their lanes split over the devices ("lanes" layout). The values are summed so that no batch
-    shape changes their bits (`core.recreate.profit_sum`; a float32 sum once differed by an ulp
+    shape changes their bits (`core.sums.profit_sum`; a float32 sum once differed by an ulp
     between a nested and a flat batch), and the layout does not lean on that alone."""
     return 1 if members == 1 and devices > 1 else chains
 

@@ -10,8 +10,9 @@ Two layouts, chosen per bucket from K (its instances) and D:
   the one a single device makes.
 
 In both, every number a tree sees is computed exactly as on one device (per-instance keys, per-lane
-keys, reductions over the same shapes), so the same seed gives the same schedules on 1 and on D
-devices (tested). D = 1 is the plain path, unchanged.
+keys, and sums whose bits do not depend on the batch: `core.sums`, since a float32 sum over a
+device's 23 lanes or 8 instances rounds differently from the same rows among 45 or 16), so the same
+seed gives the same schedules on 1 and on D devices (tested). D = 1 is the plain path, unchanged.
 """
 
 from __future__ import annotations

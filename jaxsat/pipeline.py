@@ -170,7 +170,8 @@ def _improve(instances, starts, settings: Settings, devices: int, time_limit: fl
                              time_limit, devices, settings.recreate_completion, settings.recreate_tolerance,
                              settings.recreate_orbits, settings.recreate_chains, progress, targets,
                              settings.recreate_every_orbit, shape, settings.recreate_reach,
-                             settings.recreate_span, settings.recreate_long_every, settings.recreate_orbit_walk)
+                             settings.recreate_span, settings.recreate_long_every, settings.recreate_orbit_walk,
+                             settings.recreate_pair_every)
     return orbit_ascent(instances, starts, settings.improve_config(), seed=settings.seed, devices=devices,
                         max_sweeps=settings.improve_sweeps if time_limit is None else 1_000_000, time_limit=time_limit,
                         progress=progress, targets=targets)

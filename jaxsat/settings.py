@@ -123,6 +123,9 @@ class Settings:
     recreate_long_every: int = _setting(LONG_EVERY, Rule(int, minimum=0, help=(
         "recreate pass: on every N-th step the long moves may ruin any slice, whatever --recreate-span says "
         "(0: never)")))
+    recreate_pair_every: int = _setting(0, Rule(int, minimum=0, help=(
+        "recreate pass: every N-th step rebuilds two orbits per move, one move applied, so a task can change "
+        "orbits where each orbit's half alone loses (0: never; with --recreate-orbits 2 every step does)")))
     recreate_tolerance: float = _setting(0.01, Rule(float, minimum=0, limit=1, limit_text="1 (exclusive)", help=(
         "the recreate pass may walk to schedules within this share of its best value to leave a local optimum "
         "(times sqrt(16 / M) on an instance of M > 16 orbits, 16 / M with --no-recreate-orbit-walk: a move rebuilds one orbit); "

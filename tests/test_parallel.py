@@ -72,9 +72,10 @@ def test_recreate_pass_on_two_devices_equals_one():
     """The recreate pass in both layouts: 3 instances (split over the devices, one padded copy), 1
     instance (its 45 lanes split 23 + 22 and gathered), 1 instance in 2 chains (one per device,
     each with its own copy of the instance; on one device the two share one), 3 instances in 2
-    chains (the chains of an instance share its copy on both device counts) and 3 instances with
-    the walk in every orbit (the default pipeline's): the same schedules, values and move counts as
-    on one device at a fixed budget."""
+    chains (the chains of an instance share its copy on both device counts), 3 instances with
+    the walk in every orbit (the default pipeline's), and 1 and 3 instances with two-orbit moves on
+    every third step (their lanes split and gathered inside the step's branch): the same
+    schedules, values and move counts as on one device at a fixed budget."""
     out = _python(SAME_PASS + textwrap.dedent("""
         import jax
         jax.config.update("jax_num_cpu_devices", 2)
@@ -82,10 +83,11 @@ def test_recreate_pass_on_two_devices_equals_one():
         from jaxsat.baselines.greedy import greedy_until
         insts = [generate_instance("9-10", i, 0) for i in range(3)]
         starts = [greedy_until(i, None)[0] for i in insts]
-        for group, chains, walk in ((slice(0, 3), 1, False), (slice(0, 1), 1, False), (slice(0, 1), 2, True), (slice(0, 3), 2, True),
-                                   (slice(0, 3), 1, True)):
+        for group, chains, walk, pairs in ((slice(0, 3), 1, False, 0), (slice(0, 1), 1, False, 0), (slice(0, 1), 2, True, 0),
+                                          (slice(0, 3), 2, True, 0), (slice(0, 3), 1, True, 0), (slice(0, 1), 1, True, 3),
+                                          (slice(0, 3), 1, True, 3)):
             one = same_pass(insts[group], starts[group], 2, lanes=45, steps=30, seed=4, tolerance=0.02, chains=chains,
-                            every_orbit=walk, orbit_walk=walk)
+                            every_orbit=walk, orbit_walk=walk, pair_every=pairs)
             assert any(a.value > a.start_value for a in one)
         # Layout.place puts a batch where the executables take it, once: split by rows over the
         # two devices ("instances"), or a whole copy on each ("lanes").
@@ -98,7 +100,7 @@ def test_recreate_pass_on_two_devices_equals_one():
             assert (np.asarray(placed) == np.arange(rows * 3.0).reshape(rows, 3)).all()
         print("placed")
     """))
-    assert out.count("equal") == 5 and "placed" in out
+    assert out.count("equal") == 7 and "placed" in out
 
 
 def test_recreate_pass_on_three_devices_equals_one():

@@ -123,6 +123,65 @@ def test_every_long_every_th_step_lets_long_moves_ruin_any_slice(cases, long_eve
     assert (0 in want) == (long_every > 0)
 
 
+def test_every_pair_every_th_step_is_a_two_orbit_step(cases):
+    """improve_steps with pair_every 3 equals improve_step called step by step, with two-orbit
+    candidates (and no every-orbit combination) on steps i with i % 3 == 2 and the one-orbit walk
+    in every orbit on the others; steps 0..7, cut at step 2."""
+
+    def one_orbit(problem, order, schedule, line, span, keys):
+        return rc.candidates(problem, order, schedule, line, keys, span=span)
+
+    def two_orbits(problem, order, schedule, line, span, keys):
+        return rc.candidates(problem, order, schedule, line, keys, orbits_per_move=2, span=span)
+
+    key = jax.random.PRNGKey(3)
+    run = jax.jit(lambda p, s, first, stop: rc.improve_steps(p, s, key, first, stop, 8, 16, one_orbit, every_orbit=True,
+                                                             orbit_walk=True, pair_every=3, pair_evaluate=two_orbits))
+    single = jax.jit(lambda p, s, i, span: rc.improve_step(p, s, jax.random.fold_in(key, i), 16, one_orbit, 1.0 - i / 8, True,
+                                                            None, span, True))
+    pair = jax.jit(lambda p, s, i, span: rc.improve_step(p, s, jax.random.fold_in(key, i), 16, two_orbits, 1.0 - i / 8, False,
+                                                          None, span, True))
+    for inst, windows in cases[:4]:
+        problem, schedule = _arrays(inst, windows)
+        start = rc.init_improve(problem, schedule, 0.05, orbit_walk=True)
+        got = run(problem, run(problem, start, 0, 2), 2, 8)
+        state, pairs = start, 0
+        for i in range(8):
+            span = 0 if i % rc.LONG_EVERY == rc.LONG_EVERY - 1 else rc.LONG_SPAN
+            step = pair if i % 3 == 2 else single
+            pairs += step is pair
+            state = step(problem, state, jnp.int32(i), jnp.int32(span))
+        chex.assert_trees_all_equal(got, state)
+        assert pairs == 2
+
+
+def test_two_orbit_steps_leave_what_one_orbit_moves_cannot(cases):
+    """9-10_s0_06 (data/sets) from the schedule the default pipeline stopped at (48.7407, 39,581
+    one-orbit steps at 10 s without a gain): its optimum, 49.1482 (data/optima.json), moves three
+    tasks over three orbits, and each orbit's part alone loses. One-orbit steps stay put; with a
+    two-orbit step every fourth, the pass reaches the optimum. Both runs are checked schedules."""
+    import json
+    from pathlib import Path
+
+    from jaxsat.instance import load_instance
+
+    root = Path(__file__).resolve().parent.parent
+    inst = load_instance(root / "data" / "sets" / "9-10" / "9-10_s0_06.json")
+    optimum = json.loads((root / "data" / "optima.json").read_text())["optima"]["9-10_s0_06"]["value"]
+    stuck = [[1], [0, 3], [4, 5], [2, 6], [0, 3], [0], [2, 3], [1], [0, 4, 5]]
+    start = expected_value(inst, stuck)
+    assert start == pytest.approx(48.7407, abs=1e-4) and optimum == pytest.approx(49.1482, abs=1e-4)
+    kw = dict(lanes=64, steps=400, seed=0, every_orbit=True, orbit_walk=True)
+    (alone,) = recreate_pass([inst], [stuck], **kw)
+    (paired,) = recreate_pass([inst], [stuck], pair_every=4, **kw)
+    assert alone.value == pytest.approx(start, abs=1e-9)
+    assert paired.value == pytest.approx(optimum, abs=1e-6)
+    for r in (alone, paired):
+        plan = realize(inst, r.windows)
+        report = check_schedule(inst, checked_document(inst, plan, {})[0])
+        assert plan.repaired == 0 and report.feasible and report.value == pytest.approx(r.value, abs=1e-9)
+
+
 @pytest.mark.parametrize("reach", REACHES)
 @pytest.mark.parametrize("completion", rc.COMPLETIONS)
 def test_each_move_equals_the_plain_reference(cases, completion, reach):

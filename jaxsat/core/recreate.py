@@ -669,19 +669,34 @@ def improve_step(problem: Problem, state: ImproveState, key: chex.PRNGKey, lanes
 
 def improve_steps(problem: Problem, state: ImproveState, key: chex.PRNGKey, first, stop, horizon, lanes: int, evaluate,
                   every_orbit: bool = False, span: int = LONG_SPAN, long_every: int = LONG_EVERY,
-                  orbit_walk: bool = False) -> ImproveState:
+                  orbit_walk: bool = False, pair_every: int = 0, pair_evaluate=None) -> ImproveState:
     """Steps first..stop-1 of a pass planned for `horizon` steps: step i uses fold_in(key, i) and
     the tolerance cooled linearly, state.tolerance * (1 - i / horizon) (threshold accepting: wide
     walks early, a pure ascent at the end). Long moves ruin at most `span` observations, except on
-    every `long_every`-th step (static; 0: never), whose long moves may ruin any slice. A run cut in
-    chunks equals one run."""
+    every `long_every`-th step (static; 0: never), whose long moves may ruin any slice. Every
+    `pair_every`-th step (static; 0: never) evaluates its lanes with `pair_evaluate` instead, two
+    orbits per move (`candidates`), one move applied: a task can then change orbits in one step
+    where each orbit's half alone loses (a cycle of 3 tasks over 3 orbits on 9-10_s0_06, docs/RESULTS.md
+    "Two-orbit steps"). The step kind depends on i alone, so it is the same in every row and on
+    every device, and a run cut in chunks equals one run."""
 
     order = window_order(problem)  # once per call: the windows do not move
 
     def one(i, s):
         cooling = jnp.clip(1.0 - i / jnp.maximum(horizon, 1), 0.0, 1.0)
         any_slice = (i % long_every == long_every - 1) if long_every > 0 else False
-        return improve_step(problem, s, jax.random.fold_in(key, i), lanes, evaluate, cooling, every_orbit, order,
-                            jnp.where(any_slice, 0, span), orbit_walk)
+        step_key, step_span = jax.random.fold_in(key, i), jnp.where(any_slice, 0, span)
+
+        def single(s):
+            return improve_step(problem, s, step_key, lanes, evaluate, cooling, every_orbit, order, step_span, orbit_walk)
+
+        if not pair_every:
+            return single(s)
+
+        def pair(s):
+            return improve_step(problem, s, step_key, lanes, pair_evaluate, cooling, False, order, step_span, orbit_walk)
+
+        # i is the loop's counter, never batched: a real branch under vmap, not both sides computed
+        return jax.lax.cond(i % pair_every == pair_every - 1, pair, single, s)
 
     return jax.lax.fori_loop(first, stop, one, state)

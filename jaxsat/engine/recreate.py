@@ -2,7 +2,7 @@
 `core.recreate`, vmapped over the bucket's instances.
 
 One executable per (shapes, lanes, completion, orbits per move, layout, every-orbit acceptance,
-reach), shared by every call in the process; the first and last step are runtime arguments, so
+reach, the two-orbit steps' interval), shared by every call in the process; the first and last step are runtime arguments, so
 one compile serves every chunk size, and a pass cut into chunks equals one long run (step i always
 uses fold_in(key, i)).
 """
@@ -45,7 +45,8 @@ def _init(problems, schedules, tolerance, *, chains: int = 1, orbit_walk: bool =
 
 
 def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate, chains: int = 1, every_orbit: bool = False,
-           span: int = LONG_SPAN, long_every: int = LONG_EVERY, orbit_walk: bool = False):
+           span: int = LONG_SPAN, long_every: int = LONG_EVERY, orbit_walk: bool = False, pair_every: int = 0,
+           pair_evaluate=None):
     """The step the improver calls, chunk after chunk (tests wrap it in chex.assert_max_traces):
     vmapped over the Q problems, and within each over its `chains` rows with the problem shared
     (under shard_map, Q and the rows are this device's share; rows stay problem-major)."""
@@ -54,7 +55,7 @@ def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate
 
     def chains_of(p, s, k):
         return jax.vmap(lambda s1, k1: improve_steps(p, s1, k1, first, stop, horizon, lanes, evaluate, every_orbit, span,
-                                                     long_every, orbit_walk))(s, k)
+                                                     long_every, orbit_walk, pair_every, pair_evaluate))(s, k)
 
     out = jax.vmap(chains_of)(problems, *by_problem)
     return jax.tree.map(lambda x: x.reshape(q * chains, *x.shape[2:]), out)
@@ -63,11 +64,12 @@ def _steps(problems, states, keys, first, stop, horizon, *, lanes: int, evaluate
 def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, orbits_per_move: int,
                       layout: Layout, every_orbit: bool = False, reach: int = EVERY_WINDOW,
                       span: int = LONG_SPAN, long_every: int = LONG_EVERY, orbit_walk: bool = False,
-                      chains: int = 1) -> tuple[CompiledRecreate, float]:
+                      chains: int = 1, pair_every: int = 0) -> tuple[CompiledRecreate, float]:
     """(the compiled pass for these shapes, compile seconds; 0 when reused). Q (problems,
-    schedules) is already padded to `layout` (parallel/layout.py); `chains` rows per problem."""
+    schedules) is already padded to `layout` (parallel/layout.py); `chains` rows per problem;
+    every `pair_every`-th step two orbits per move (core.recreate.improve_steps; 0: never)."""
     signature = (problems.task.shape, problems.profit.shape, lanes, completion, orbits_per_move, layout, every_orbit, reach, span,
-                 long_every, orbit_walk, chains)
+                 long_every, orbit_walk, chains, pair_every)
     if signature in _EXECUTABLES:
         return _EXECUTABLES[signature], 0.0
     t0 = time.perf_counter()
@@ -76,12 +78,16 @@ def compiled_recreate(problems, schedules, keys, lanes: int, completion: str, or
     def lanes_of(problem, order, schedule, line, step_span, lane_keys):  # the step's span is traced: see improve_steps
         return candidates(problem, order, schedule, line, lane_keys, completion, orbits_per_move, reach, step_span)
 
+    def pairs_of(problem, order, schedule, line, step_span, lane_keys):
+        return candidates(problem, order, schedule, line, lane_keys, completion, 2, reach, step_span)
+
     evaluate = split_lanes(lanes_of, layout.lane_shards)
+    pair_evaluate = split_lanes(pairs_of, layout.lane_shards) if pair_every else None
     tolerance = jax.ShapeDtypeStruct((), jnp.float32)
     init = compile_traced("recreate-init", shard(layout, partial(_init, chains=chains, orbit_walk=orbit_walk), (batch, batch, whole), batch),
                           problems, schedules, tolerance, key=signature)
     step = shard(layout, partial(_steps, lanes=lanes, evaluate=evaluate, chains=chains, every_orbit=every_orbit, span=span,
-                         long_every=long_every, orbit_walk=orbit_walk),
+                         long_every=long_every, orbit_walk=orbit_walk, pair_every=pair_every, pair_evaluate=pair_evaluate),
                  (batch, batch, batch, whole, whole, whole), batch)
     scalar = jax.ShapeDtypeStruct((), jnp.int32)
     steps_exe = compile_traced("recreate-steps", step, problems, init.out_info, keys, scalar, scalar, scalar, key=signature)

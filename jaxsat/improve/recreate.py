@@ -152,6 +152,7 @@ def recreate_pass(
     span: int = LONG_SPAN,
     long_every: int = LONG_EVERY,
     orbit_walk: bool = False,
+    pair_every: int = 0,
 ) -> list[RecreateResult]:
     """Improve each `starts[i]` (window sequences per orbit). Without `time_limit`: `steps` steps
     per instance; with it: until the seconds are spent (each bucket its share by instance count),
@@ -164,7 +165,8 @@ def recreate_pass(
     `reach`: candidate windows per gap (core.recreate.recreate; AUTO_REACH: `auto_reach` of each
     bucket); `span`: the most observations a
     long move ruins (core.recreate.sample_move; 0: any slice), except on every `long_every`-th step
-    (0: never), where it may ruin any slice.
+    (0: never), where it may ruin any slice. `pair_every`: every this many steps, two orbits per
+    move (0: never; core.recreate.improve_steps).
     `targets`: a bucket stops once each of its instances' best value reaches its target (read
     between chunks; without a time limit the chunks are TARGET_CHUNK steps, so the steps run are
     a multiple of it and the same for the same seed). `shape`: every instance in that one bucket."""
@@ -186,7 +188,7 @@ def recreate_pass(
         bucket_reach = auto_reach([instances[i] for i in members]) if reach == AUTO_REACH else reach
         per_chain = bucket_lanes(lanes, [instances[i] for i in members])
         compiled, compile_s = compiled_recreate(problems, schedules, keys, per_chain, completion, orbits_per_move, layout, every_orbit,
-                                                bucket_reach, span, long_every, orbit_walk, shared)
+                                                bucket_reach, span, long_every, orbit_walk, shared, pair_every)
         share = None if time_limit is None else max(0.0, time_limit - spent) * len(members) / left
         t0, cpu0 = time.perf_counter(), time.process_time()
         states = compiled.init(problems, schedules, jnp.float32(tolerance))

@@ -1,10 +1,11 @@
-"""Sums over tasks whose bits do not depend on the batch around them.
+"""The sums a search compares, with bits that do not depend on the batch around them.
 
 XLA vectorises a float32 row sum by the shape of the whole batch, so the same row can round
 differently in a batch of one, of 23 and of 512 lanes (measured: ONERA-250, 19 of 23 rollout values
 an ulp or more apart from the same lanes in a batch of 512). Every value a search compares must
-come out the same on one device and on D (lanes or instances split), so these sums are made
-associative: integer addition is.
+come out the same on one device and on D (lanes or instances split), so these sums fix their
+order: over tasks in integers (`profit_sum`: integer addition is associative), over an
+expansion's lanes in a fixed pairwise fold (`lane_sum`).
 """
 
 from __future__ import annotations

@@ -72,10 +72,9 @@ def test_recreate_pass_on_two_devices_equals_one():
     """The recreate pass in both layouts: 3 instances (split over the devices, one padded copy), 1
     instance (its 45 lanes split 23 + 22 and gathered), 1 instance in 2 chains (one per device,
     each with its own copy of the instance; on one device the two share one), 3 instances in 2
-    chains (the chains of an instance share its copy on both device counts), 3 instances with
-    the walk in every orbit (the default pipeline's), and 1 and 3 instances with two-orbit moves on
-    every third step (their lanes split and gathered inside the step's branch): the same
-    schedules, values and move counts as on one device at a fixed budget."""
+    chains (the chains of an instance share its copy on both device counts) and 3 instances with
+    the walk in every orbit (the default pipeline's): the same schedules, values and move counts as
+    on one device at a fixed budget."""
     out = _python(SAME_PASS + textwrap.dedent("""
         import jax
         jax.config.update("jax_num_cpu_devices", 2)
@@ -83,11 +82,10 @@ def test_recreate_pass_on_two_devices_equals_one():
         from jaxsat.baselines.greedy import greedy_until
         insts = [generate_instance("9-10", i, 0) for i in range(3)]
         starts = [greedy_until(i, None)[0] for i in insts]
-        for group, chains, walk, pairs in ((slice(0, 3), 1, False, 0), (slice(0, 1), 1, False, 0), (slice(0, 1), 2, True, 0),
-                                          (slice(0, 3), 2, True, 0), (slice(0, 3), 1, True, 0), (slice(0, 1), 1, True, 3),
-                                          (slice(0, 3), 1, True, 3)):
+        for group, chains, walk in ((slice(0, 3), 1, False), (slice(0, 1), 1, False), (slice(0, 1), 2, True), (slice(0, 3), 2, True),
+                                   (slice(0, 3), 1, True)):
             one = same_pass(insts[group], starts[group], 2, lanes=45, steps=30, seed=4, tolerance=0.02, chains=chains,
-                            every_orbit=walk, orbit_walk=walk, pair_every=pairs)
+                            every_orbit=walk, orbit_walk=walk)
             assert any(a.value > a.start_value for a in one)
         # Layout.place puts a batch where the executables take it, once: split by rows over the
         # two devices ("instances"), or a whole copy on each ("lanes").
@@ -100,7 +98,27 @@ def test_recreate_pass_on_two_devices_equals_one():
             assert (np.asarray(placed) == np.arange(rows * 3.0).reshape(rows, 3)).all()
         print("placed")
     """))
-    assert out.count("equal") == 7 and "placed" in out
+    assert out.count("equal") == 5 and "placed" in out
+
+
+def test_two_orbit_steps_on_two_devices_equal_one():
+    """`pair_every` (a two-orbit step every third step, the walk in every orbit between) with 1
+    instance (its lanes split over the devices and gathered inside the step's branch) and 3
+    (split over the devices): the same schedules, values and move counts as on one device. A
+    process of its own: its four compiles of the two-orbit step do not fit beside the test above."""
+    out = _python(SAME_PASS + textwrap.dedent("""
+        import jax
+        jax.config.update("jax_num_cpu_devices", 2)
+        from jaxsat.generate import generate_instance
+        from jaxsat.baselines.greedy import greedy_until
+        insts = [generate_instance("9-10", i, 0) for i in range(3)]
+        starts = [greedy_until(i, None)[0] for i in insts]
+        for group in (slice(0, 1), slice(0, 3)):
+            one = same_pass(insts[group], starts[group], 2, lanes=45, steps=30, seed=4, tolerance=0.02, every_orbit=True,
+                            orbit_walk=True, pair_every=3)
+            assert any(a.value > a.start_value for a in one)
+    """), timeout=600)
+    assert out.count("equal") == 2
 
 
 def test_recreate_pass_on_three_devices_equals_one():

@@ -40,7 +40,8 @@ FLAG_RULES: dict[str, dict[str, Rule]] = {
     "bench": {"c": RULES["c"], **{k: Rule(int, minimum=1, nullable=True) for k in ("instances", "batch_rollouts", "simulations", "repeats")}},
     # memory labels: each orbit's DP holds [windows, labels] values
     "bound": {"iterations": Rule(int, minimum=1), "grid_step": Rule(float, positive=True, maximum=3600, nullable=True),
-              "memory_labels": Rule(int, minimum=1, maximum=4096, nullable=True)},
+              "memory_labels": Rule(int, minimum=1, maximum=4096, nullable=True), "proof_sets": RULES["proof_sets"],
+              "proof_effort": RULES["proof_effort"]},
     "replan": {"now": Rule(float), "orbit_period": Rule(float, positive=True, maximum=1e7, nullable=True)},
     # a day holds [days, forecast times, windows] float64 forecasts: 1e5 days of a small file fit
     "day": {"days": Rule(int, minimum=2, maximum=100_000), "lead_scale": Rule(float, minimum=1e-3, maximum=1e4),
@@ -203,6 +204,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="fixed-window instances: memory labels per orbit in the DP (more: tighter and slower; default"
                             " by the batch's size, 384 on the 9-orbit sets; a solve under a time limit takes more where"
                             " its share pays for them)")
+    bound.add_argument("--proof-sets", type=int, default=20_000, metavar="N",
+                       help="prove the optimum first (CP-SAT) where an instance's orbits have at most N window sets in all"
+                            " (default 20000; 0: the Lagrangian bound only)")
+    bound.add_argument("--proof-effort", type=float, default=2.0, metavar="SECONDS",
+                       help="CP-SAT's deterministic seconds per proof (default 2)")
     bound.add_argument("--schedules", type=_path, metavar="DIR",
                        help="a solve output folder: its schedules start the prices, and their gap is printed (default: greedy's)")
     bound.add_argument("--devices", type=int, help=RULES["devices"].help + "; the time-indexed steps of agile instances are"
@@ -540,7 +546,8 @@ def cmd_bound(args, status: RunStatus) -> int:
 
     devices = start_devices("bound", args.devices)
     instances = [load_instance(f) for f in args.files]
-    print(table(bound_rows(instances, args.schedules, args.iterations, args.grid_step, args.memory_labels, devices), COLUMNS))
+    print(table(bound_rows(instances, args.schedules, args.iterations, args.grid_step, args.memory_labels, devices,
+                           args.proof_sets, args.proof_effort), COLUMNS))
     return 0
 
 

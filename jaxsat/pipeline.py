@@ -1,6 +1,9 @@
 """What `jaxsat solve` runs: warm start → batched MCTS → improvement pass, every stage checked.
 
 1. warm start (`warm_start = "greedy"`): the greedy insertion schedule of each instance (NumPy);
+   then, on instances small enough (`proof_sets`), an exact proof (bound/proof.py, CP-SAT hinted
+   with that schedule): a proven optimum is the instance's schedule and bound, and the stages
+   below run only for the instances left;
 2. the main search (`engine.Solver`): the batched MCTS of `core/search.py` over all instances at once,
    for `simulations` simulations or its share (`search_share`) of `time_limit`;
 3. the better of the two, by the checker's value, is the start of the improvement pass, which
@@ -25,6 +28,7 @@ from dataclasses import dataclass
 
 from .baselines.greedy import greedy_until
 from .bound import compile_in_background, lagrangian_bounds
+from .bound.proof import prove_all
 from .check import expected_value
 from .engine import Solver, SolveResult
 from .improve import orbit_ascent, recreate_pass
@@ -32,12 +36,16 @@ from .instance import Instance
 from .parallel.devices import resolve as resolve_devices
 from .schedule import checked_document, plan_value, realize
 from .settings import Settings
+from .solver_info import SolverInfo
 
 # The greedy warm start may use at most this share of a time limit; where it needs more (15-300,
 # 15-500: minutes per instance) it stops early and its partial, feasible schedule is the candidate.
 WARM_START_SHARE = 0.3
 # With a time limit, the upper bound (bound/lagrange.py) gets this share of it, after the search.
 BOUND_SHARE = 0.1
+# ... and the proofs of small instances (bound/proof.py) at most this share, before the search:
+# what they leave unused goes to the search.
+PROOF_SHARE = 0.1
 # Dual steps between the bound's clock checks, with a time limit (True) and without.
 BOUND_CHUNK = {True: 10, False: 50}
 # The `winner` a schedule names when the improvement pass raised it (summary.csv's column).
@@ -49,6 +57,9 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     """Checked results in input order, each with its upper bound and gap (`bound_iterations` > 0;
     under a time limit the bound's share, BOUND_SHARE of it, comes out of the search's time).
 
+    Instances proven optimal after the warm start (`proof_sets`) are done there: their result is
+    the proof's schedule, with the proven optimum as its bound. The rest go on as below.
+
     With `gap_limit` the bound comes first, from the warm start's schedules, and the improvement
     pass stops once every instance's value is within the limit of its bound (checked between
     chunks); that bound is the one written. Otherwise the bound comes last, aimed at the final
@@ -57,6 +68,28 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     reserve = BOUND_SHARE * limit if limit is not None and settings.bound_iterations > 0 else None
     search_limit = None if limit is None else limit - (reserve or 0.0)
     warm = _warm_start(instances, settings, search_limit)
+    t0 = time.perf_counter()
+    proofs = _prove(instances, settings, warm, hints, None if limit is None else PROOF_SHARE * limit)
+    # the open instances' search loses the proofs' time and the proven instances' share of the warm start
+    left = [i for i, p in enumerate(proofs) if p is None]
+    spent = time.perf_counter() - t0 + warm.seconds * (len(instances) - len(left)) / len(instances)
+    if search_limit is not None:
+        search_limit = max(0.0, search_limit - spent)
+    if len(left) == len(instances):
+        return _solve_open(instances, settings, progress, shape, hints, warm, reserve, search_limit)
+    out: list = [_proven(inst, p, settings, warm, i) if p is not None else None for i, (inst, p) in enumerate(zip(instances, proofs))]
+    if left:
+        sub = WarmStart([warm.windows[i] for i in left], [warm.complete[i] for i in left], warm.seconds * len(left) / len(instances))
+        solved = _solve_open([instances[i] for i in left], settings, progress, shape,
+                             None if hints is None else [hints[i] for i in left], sub, reserve, search_limit)
+        for i, r in zip(left, solved):
+            out[i] = r
+    return out
+
+
+def _solve_open(instances: Sequence[Instance], settings: Settings, progress, shape, hints, warm: WarmStart,
+                reserve: float | None, search_limit: float | None) -> list[SolveResult]:
+    """The search, the improvement pass and the bound of the instances no proof closed."""
     # Under a time limit the bound's dual step compiles beside the search, so that its share of
     # the limit buys steps (on 21-120 the compile alone took 1.4 s of a 3 s share). Not beside
     # the greedy warm start: its tracing holds the interpreter that greedy's Python loop needs
@@ -91,6 +124,42 @@ def _warm_start(instances: Sequence[Instance], settings: Settings, limit: float 
             deadline = None if limit is None else time.perf_counter() + limit * WARM_START_SHARE / len(instances)
             windows[i], complete[i] = greedy_until(inst, deadline)
     return WarmStart(windows, complete, time.perf_counter() - t0)
+
+
+def _prove(instances: Sequence[Instance], settings: Settings, warm: WarmStart, hints, seconds: float | None) -> list:
+    """Per instance its Proof (bound/proof.py) or None, each hinted with the better of greedy's
+    schedule and the caller's hint; `seconds`: the proofs' share of the time limit."""
+    if settings.proof_sets == 0:
+        return [None] * len(instances)
+    starts = []
+    for i, inst in enumerate(instances):
+        best = warm.windows[i]
+        hint = hints[i] if hints is not None else None
+        if hint is not None and (best is None or plan_value(inst, realize(inst, hint)) > plan_value(inst, realize(inst, best))):
+            best = hint
+        starts.append(best)
+    return prove_all(instances, starts, settings.proof_sets, seconds, settings.proof_effort, settings.seed)
+
+
+def _proven(inst: Instance, proof, settings: Settings, warm: WarmStart, i: int) -> SolveResult:
+    """The checked result of a proven instance: the proof's schedule, its bound the proven optimum."""
+    greedy_seconds = warm.seconds / len(warm.windows)
+    plan = realize(inst, proof.windows)
+    details: dict = {"time_limit": settings.time_limit, "proof": proof.block()}
+    if warm.windows[i] is not None:
+        value = checked_document(inst, realize(inst, warm.windows[i]), {"name": "greedy"})[1].value
+        details["warm_start"] = {"name": "greedy", "value": value, "complete": warm.complete[i]}
+    details["rollouts_total"] = 0
+    details["bound"] = {"method": "proof", "value": proof.bound, "gap": 1.0 - proof.value / proof.bound if proof.bound > 0 else 0.0}
+    if settings.gap_limit is not None:
+        details["bound"].update(gap_limit=settings.gap_limit / 100.0, within_gap_limit=True)
+    seconds = greedy_seconds + proof.seconds
+    info = SolverInfo(name="cp-sat", variant=settings.variant, winner="proof", seed=settings.seed, repaired=plan.repaired,
+                      times={"seconds": seconds, "greedy_seconds": greedy_seconds, "proof_seconds": proof.seconds,
+                             "compile_seconds": 0.0},
+                      details=details, versions={"ortools": proof.details.get("versions", {}).get("ortools")})
+    document, report = checked_document(inst, plan, info.as_dict())
+    return SolveResult(inst, document, report, "proof", 0, seconds, 0.0, None, 0, info)
 
 
 def _search(instances: Sequence[Instance], settings: Settings, limit: float | None, progress, warm_start: WarmStart,

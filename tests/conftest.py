@@ -61,7 +61,7 @@ FILE_SECONDS = {
     "test_paper_regression.py": 42, "test_bad_input.py": 40, "test_baselines.py": 30, "test_bound.py": 30,
     "test_search.py": 25, "test_rollout.py": 20, "test_eosp.py": 15, "test_bench.py": 13,
     "test_same_schedules.py": 11, "test_recreate.py": 60, "test_search_bruteforce.py": 10, "test_tree.py": 8,
-    "test_replan.py": 70, "test_compile_cache.py": 30,
+    "test_replan.py": 70, "test_compile_cache.py": 30, "test_proof.py": 50,
 }
 
 

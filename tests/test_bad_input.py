@@ -236,7 +236,7 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path, tiny_instances):
     files = [write_instance(tmp_path / f"{inst.name}.json", inst) for inst in tiny_instances[:4]]
     out = tmp_path / "out"
     proc = subprocess.Popen(_with_sigint("SIG_DFL", [sys.executable, "-m", "jaxsat", "solve", *map(str, files), "--out", str(out),
-                                                     "--time-limit", "60", "--quiet"]),
+                                                     "--time-limit", "60", "--quiet", "--proof-sets", "0"]),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONFAULTHANDLER": "1"})  # a crash prints every thread's stack
     time.sleep(6.0)

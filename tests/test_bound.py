@@ -98,7 +98,8 @@ def test_the_bound_compiles_after_the_greedy_warm_start(monkeypatch):
     monkeypatch.setattr(pipeline, "_warm_start", lambda *a, **k: (events.append("greedy"), warm(*a, **k))[1])
     monkeypatch.setattr(pipeline, "compile_in_background", lambda *a, **k: (events.append("compile"), compile_(*a, **k))[1])
     inst = load_instance(sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[0])
-    settings = Settings(time_limit=1.0, simulations=8, batch_rollouts=16, recreate_lanes=8, devices=1, bound_iterations=20)
+    settings = Settings(time_limit=1.0, simulations=8, batch_rollouts=16, recreate_lanes=8, devices=1, bound_iterations=20,
+                        proof_sets=0)
     result = pipeline.solve_instances([inst], settings)[0]
     assert events == ["greedy", "compile"] and result.info.details["warm_start"]["complete"]
 
@@ -225,10 +226,11 @@ def test_bound_grid_step_flag(tiny_pairs, tmp_path, capsys):
     assert result.grid_step == 0.5 and result.orbit_term == "timed" and result.bound >= optima[r] - 1e-9
     path = tmp_path / "agile.json"
     path.write_text(json.dumps(instance_to_json(insts[r])))
-    assert main(["bound", str(path), "--iterations", "20", "--grid-step", "0.5"]) == 0
+    # the Lagrangian bound's own flags: no proof first (a proven instance needs no grid)
+    assert main(["bound", str(path), "--iterations", "20", "--grid-step", "0.5", "--proof-sets", "0"]) == 0
     row = next(line.split() for line in capsys.readouterr().out.splitlines() if line.startswith(insts[r].name))
     assert float(row[2]) >= optima[r] - 1e-6
-    assert main(["bound", str(path), "--grid-step", "500"]) == 2
+    assert main(["bound", str(path), "--grid-step", "500", "--proof-sets", "0"]) == 2
     assert "--grid-step" in capsys.readouterr().err
     assert main(["bound", str(path), "--grid-step", "-1"]) == 2
 
@@ -375,7 +377,7 @@ def test_memory_labels_flag_and_the_share_rule_reach_the_dp(capsys):
         assert all(r.labels == labels and r.bound >= v - 1e-6 for r, v in zip(results, values))
     timed = lagrangian_bounds(insts, values, iterations=30, time_limit=5.0)
     assert timed[0].labels == lagrange.memory_labels(lagrange.batch_shape(insts), True, 3, 5.0, 30) > lagrange.MAX_MEMORY_UNITS
-    assert main(["bound", str(files[0]), "--iterations", "20", "--memory-labels", "32"]) == 0
+    assert main(["bound", str(files[0]), "--iterations", "20", "--memory-labels", "32", "--proof-sets", "0"]) == 0
     row = next(line.split() for line in capsys.readouterr().out.splitlines() if line.startswith(insts[0].name))
     assert float(row[2]) >= values[0] - 1e-6
     assert main(["bound", str(files[0]), "--memory-labels", "0"]) == 2
@@ -383,13 +385,21 @@ def test_memory_labels_flag_and_the_share_rule_reach_the_dp(capsys):
 
 
 def test_bound_command(tmp_path, capsys):
+    """Greedy's value, the bound and the gap per file: on 9-10 files the proven optimum (method
+    "proof"), with --proof-sets 0 the Lagrangian bound above it."""
+    import json
+
+    optima = json.loads((ROOT / "data" / "optima.json").read_text())["optima"]
     files = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[:2]
-    assert main(["bound", *map(str, files), "--iterations", "50"]) == 0
-    out = capsys.readouterr().out
-    for f in files:
-        row = next(line.split() for line in out.splitlines() if line.startswith(load_instance(f).name))
-        greedy, bound, gap = float(row[1]), float(row[2]), float(row[3].rstrip("%"))
-        assert bound >= greedy and gap == pytest.approx(100 * (1 - greedy / bound), abs=0.01)
+    for proof, method in ((["--proof-sets", "20000"], "proof"), (["--proof-sets", "0"], "lagrange")):
+        assert main(["bound", *map(str, files), "--iterations", "50", *proof]) == 0
+        out = capsys.readouterr().out
+        for f in files:
+            name = load_instance(f).name
+            row = next(line.split() for line in out.splitlines() if line.startswith(name))
+            greedy, bound, gap = float(row[1]), float(row[2]), float(row[3].rstrip("%"))
+            assert bound >= greedy and gap == pytest.approx(100 * (1 - greedy / bound), abs=0.01) and row[4] == method
+            assert bound == pytest.approx(optima[name]["value"], abs=1e-6) if method == "proof" else bound >= optima[name]["value"] - 1e-6
     assert main(["bound", str(files[0]), "--iterations", "0"]) == 2
 
 
@@ -418,7 +428,7 @@ def test_solve_writes_the_bound_and_a_gap_that_equals_the_files(tmp_path, capsys
 
     files = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[:3]
     budget = ["--simulations", "16", "--batch-rollouts", "32", "--recreate-lanes", "16", "--recreate-steps", "20",
-              "--bound-iterations", "40", "--devices", "1", "--quiet"]
+              "--bound-iterations", "40", "--devices", "1", "--quiet", "--proof-sets", "0"]
     for normalize in ([], ["--normalize"]):
         out = tmp_path / f"out{len(normalize)}"
         assert main(["solve", *map(str, files), "--out", str(out), *budget, *normalize]) == 0
@@ -438,7 +448,8 @@ def test_solve_writes_the_bound_and_a_gap_that_equals_the_files(tmp_path, capsys
             assert row["bound"] in printed and row["gap"] in printed
             assert doc["solver"]["times"]["bound_seconds"] > 0
     out = tmp_path / "none"
-    assert main(["solve", str(files[0]), "--out", str(out), *budget[:-5], "--bound-iterations", "0", "--devices", "1", "--quiet"]) == 0
+    assert main(["solve", str(files[0]), "--out", str(out), *budget[:-7], "--bound-iterations", "0", "--devices", "1", "--quiet",
+                 "--proof-sets", "0"]) == 0
     assert "bound" not in json.loads((out / f"{load_instance(files[0]).name}.schedule.json").read_text())["solver"]
     assert next(csv.DictReader(open(out / "summary.csv")))["gap"] == ""
 
@@ -454,7 +465,8 @@ def test_gap_limit_stops_the_improvement_once_every_instance_is_within_it(tmp_pa
     files = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))[:2]
     names = [load_instance(f).name for f in files]
     budget = ["--simulations", "16", "--batch-rollouts", "32", "--recreate-lanes", "16", "--recreate-steps", "400",
-              "--improve-sweeps", "8", "--improve", improve, "--bound-iterations", "100", "--devices", "1", "--quiet"]
+              "--improve-sweeps", "8", "--improve", improve, "--bound-iterations", "100", "--devices", "1", "--quiet",
+              "--proof-sets", "0"]
 
     def solve(name: str, *extra: str) -> list[dict]:
         assert main(["solve", *map(str, files), "--out", str(tmp_path / name), *budget, *extra]) == 0

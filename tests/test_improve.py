@@ -29,7 +29,7 @@ from reference import brute_force_optimum
 
 # Small budgets shared by these tests (compiled searches are reused across them).
 FAST = Settings(simulations=64, batch_rollouts=64, improve_simulations=64, improve_batch_rollouts=32, improve_sweeps=6,
-                recreate_lanes=32, recreate_steps=60)
+                recreate_lanes=32, recreate_steps=60, proof_sets=0)
 IMPROVERS = ("recreate", "orbits")
 
 

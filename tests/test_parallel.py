@@ -152,7 +152,7 @@ def _schedules(folder: Path) -> dict:
 def _solve_cmd(files, out: Path, *extra) -> list[str]:
     return [sys.executable, "-m", "jaxsat", "solve", *map(str, files), "--simulations", "8", "--batch-rollouts", "16",
             "--improve-sweeps", "1", "--improve-simulations", "8", "--improve-batch-rollouts", "16",
-            "--out", str(out), "--quiet", "--no-cache", *extra]
+            "--out", str(out), "--quiet", "--no-cache", "--proof-sets", "0", *extra]  # the search's devices, not a proof
 
 
 def _free_port() -> int:

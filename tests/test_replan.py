@@ -23,9 +23,9 @@ from conftest import FIXTURES, write_instance
 from reference import random_tiny_instance
 
 BUDGET = Settings().replace(simulations=8, batch_rollouts=8, recreate_steps=20, recreate_lanes=16, recreate_chains=1,
-                            bound_iterations=0)
+                            bound_iterations=0, proof_sets=0)
 FLAGS = ["--simulations", "8", "--batch-rollouts", "8", "--recreate-steps", "20", "--recreate-lanes", "16",
-         "--recreate-chains", "1", "--bound-iterations", "0"]
+         "--recreate-chains", "1", "--bound-iterations", "0", "--proof-sets", "0"]
 HAND = FIXTURES / "hand-2x3.instance.json"
 HAND_SCHEDULE = FIXTURES / "hand-2x3.schedule.json"  # orbit 0: w0 at 10, w1 at 24, w2 at 34; orbit 1: w1 at 5
 
@@ -201,7 +201,7 @@ def test_time_limit_is_kept(tmp_path):
     assert main(["greedy", str(path), "--out", str(tmp_path / "g")]) == 0
     t0 = time.perf_counter()
     assert main(["replan", str(path), str(tmp_path / "g" / f"{inst.name}.schedule.json"), "--now", "400", "--time-limit", "2",
-                 "--batch-rollouts", "64", "--out", str(tmp_path / "r")]) == 0
+                 "--batch-rollouts", "64", "--proof-sets", "0", "--out", str(tmp_path / "r")]) == 0
     wall = time.perf_counter() - t0
     times = json.loads((tmp_path / "r" / f"{inst.name}.schedule.json").read_text())["solver"]["resolve"]["times"]
     assert 0.8 * 2 <= times["seconds"] <= 1.2 * 2, times

@@ -19,7 +19,7 @@ RECORD = json.loads((FIXTURES / "default-9-30-9ec8dc7.json").read_text())
 
 
 def test_default_pipeline_reproduces_recorded_schedules():
-    settings = Settings(**RECORD["settings"], improve="orbits")  # the default when the fixture was made
+    settings = Settings(**RECORD["settings"], improve="orbits", proof_sets=0)  # the default when the fixture was made
     assert settings.warm_start == "greedy" and settings.search_share == 0.1
     instances = [load_instance(ROOT / f) for f in RECORD["instances"]]
     for r in solve_instances(instances, settings):

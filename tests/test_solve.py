@@ -104,7 +104,7 @@ def test_one_compile_per_bucket(tiny_instances):
 def test_config_file_and_flag_precedence(files, tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text('[solve]\nvariant = "avg"\nc = 1.5\nseed = 4\n')
-    docs = _solve(files[:1], tmp_path / "out", "--config", str(cfg), "--c", "5")
+    docs = _solve(files[:1], tmp_path / "out", "--config", str(cfg), "--c", "5", "--proof-sets", "0")
     solver = next(iter(docs.values()))["solver"]
     assert (solver["variant"], solver["c"], solver["seed"]) == ("avg", 5.0, 4)
     assert solver["config_file"] == str(cfg)

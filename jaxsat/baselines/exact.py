@@ -156,12 +156,14 @@ def solve_exact(
     max_sets: int = 20_000,
     hint: list[list[int]] | None = None,
     details: dict | None = None,
+    window_sets: list[list[tuple[int, ...]]] | None = None,
 ) -> ExactResult:
     """Solve `inst`; `model_kind` is "auto" (flow where every orbit has fixed windows, else sets
     where every orbit enumerates within `max_sets`, else circuit), "sets" or "flow" (an error if it
     does not apply) or "circuit". `hint`: a feasible schedule's window sequences per orbit (e.g.
     greedy's), given to the solver as its first solution to try. `details`: extra fields for the
-    schedule's solver block (the CLI's Lagrangian bound).
+    schedule's solver block (the CLI's Lagrangian bound). `window_sets`: every orbit's
+    `orbit_window_sets`, already enumerated (bound/proof.py); the sets model then uses them.
 
     With `deterministic`, "auto" never picks flow: SCIP has no deterministic time limit, so a flow
     solve stopped by its limit is not reproducible (one that finishes is)."""
@@ -176,7 +178,9 @@ def solve_exact(
             return _solve_flow(inst, arcs, time_limit, seed, workers, max_subset_orbits, hint, t_build, details or {})
         if model_kind == "flow":
             raise ValueError(f"{inst.name}: the flow model needs fixed windows (no slack) in every orbit; use the circuit model")
-    window_sets = None
+    if window_sets is not None:
+        return _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, max_subset_orbits, hint, t_build,
+                            details or {})
     if model_kind in ("auto", "sets"):
         window_sets = []
         for o in inst.orbits:  # stop at the first orbit too dense to enumerate
@@ -275,6 +279,12 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ma
     params.num_workers = workers
     if workers > 1:
         params.interleave_search = True
+    if window_sets is not None:
+        # CP-SAT's presolve cost the sets model more than it saved: off, the 9-20 files were proven
+        # in 0.1-0.7 s instead of 0.3-3.1 s (one file not within 3 s), the 9-30 files in 0.5-5.5 s
+        # where none was within 10 s (1 worker; docs/RESULTS.md, "Proofs of small instances").
+        # Without presolve the hint is also kept as given.
+        params.cp_model_presolve = False
     if deterministic:
         params.max_deterministic_time = time_limit
     else:
@@ -580,11 +590,13 @@ def _ortools_version() -> str:
     return ortools.__version__
 
 
-def orbit_window_sets(o, max_sets: int, max_states: int | None = None) -> list[tuple[int, ...]] | None:
+def orbit_window_sets(o, max_sets: int, max_states: int | None = None, deadline: float | None = None,
+                      stats: dict | None = None) -> list[tuple[int, ...]] | None:
     """A feasible order of every window set of orbit `o` that no single extra window keeps feasible
     (a superset of the maximal feasible sets; the empty set when nothing fits), or None when there
-    are more than `max_sets` of them or the search visits more than `max_states` (default 5 x
-    `max_sets`) states.
+    are more than `max_sets` of them, the search visits more than `max_states` (default 5 x
+    `max_sets`) states, or `time.perf_counter()` passes `deadline` (checked every 256 states).
+    `stats`, where given, receives the states visited ("states").
 
     The arithmetic is `schedule.realize_orbit`'s: earliest starts in float64, the checker's tolerance."""
     w = o.num_windows
@@ -604,6 +616,8 @@ def orbit_window_sets(o, max_sets: int, max_states: int | None = None) -> list[t
         if memory_need[j] <= memory_cap and energy_need[j] <= energy_cap and start[j] <= latest[j]
     ]
     states = 0
+    if stats is not None:
+        stats["states"] = 0
     while stack:
         mask, last, ready, mem, energy, seq = stack.pop()
         points = frontier.setdefault((mask, last), [])
@@ -611,7 +625,11 @@ def orbit_window_sets(o, max_sets: int, max_states: int | None = None) -> list[t
             continue  # another order of this set, ending at `last`, finishes earlier with less energy
         points[:] = [(r, e) for r, e in points if not (ready <= r and energy <= e)] + [(ready, energy)]
         states += 1
+        if stats is not None:
+            stats["states"] = states
         if states > (5 * max_sets if max_states is None else max_states):
+            return None
+        if deadline is not None and not states & 255 and time.perf_counter() > deadline:
             return None
         found.setdefault(mask, seq)
         for j in range(w):

@@ -1,5 +1,6 @@
 """What `jaxsat bound` reports per instance: a schedule's value (greedy's, or one from a solve
-folder), the bound, the gap 1 - value / bound, and the seconds the bound took."""
+folder), the bound, the gap 1 - value / bound, how it was bounded (a proof of the optimum where
+the instance is small enough, bound/proof.py, else the Lagrangian bound) and the seconds it took."""
 
 from __future__ import annotations
 
@@ -11,8 +12,9 @@ from ..check import check_schedule, expected_value, load_schedule
 from ..errors import InstanceError
 from ..instance import Instance
 from .lagrange import lagrangian_bounds
+from .proof import prove_all
 
-COLUMNS = ("instance", "value", "bound", "gap", "source", "iterations", "seconds")
+COLUMNS = ("instance", "value", "bound", "gap", "method", "source", "iterations", "seconds")
 
 
 def reference_schedules(instances: Sequence[Instance], folder: Path | None) -> list[tuple[float, list[list[int]], str]]:
@@ -36,16 +38,26 @@ def reference_schedules(instances: Sequence[Instance], folder: Path | None) -> l
 
 
 def bound_rows(instances: Sequence[Instance], folder: Path | None = None, iterations: int = 300,
-               grid_step: float | None = None, labels: int | None = None, devices: int | None = None) -> list[dict]:
+               grid_step: float | None = None, labels: int | None = None, devices: int | None = None,
+               proof_sets: int = 0, proof_effort: float = 2.0) -> list[dict]:
+    """One row per instance. `proof_sets` > 0: instances with at most that many window sets are
+    first proven (CP-SAT, `proof_effort` deterministic seconds each, hinted with the schedule);
+    a proven optimum is their bound, and the Lagrangian bound runs for the others only."""
     refs = reference_schedules(instances, folder)
-    bounds = lagrangian_bounds(instances, [v for v, _, _ in refs], iterations, starts=[s for _, s, _ in refs], grid_step=grid_step,
-                               labels=labels, devices=devices)
-    return [
-        {"instance": inst.name, "value": f"{value:.6f}", "bound": f"{b.bound:.6f}",
-         "gap": f"{100 * (1 - value / b.bound) if b.bound > 0 else 0.0:.3f}%", "source": source,
-         "iterations": b.iterations, "seconds": f"{b.seconds:.3f}"}
-        for inst, (value, _, source), b in zip(instances, refs, bounds)
-    ]
+    proofs = prove_all(instances, [s for _, s, _ in refs], proof_sets, effort=proof_effort) if proof_sets else [None] * len(instances)
+    left = [i for i, p in enumerate(proofs) if p is None]
+    found = lagrangian_bounds([instances[i] for i in left], [refs[i][0] for i in left], iterations,
+                              starts=[refs[i][1] for i in left], grid_step=grid_step, labels=labels, devices=devices) if left else []
+    lagrange = dict(zip(left, found))
+    rows = []
+    for i, (inst, (value, _, source)) in enumerate(zip(instances, refs)):
+        p = proofs[i]
+        bound, method, steps, seconds = ((p.bound, "proof", 0, p.seconds) if p is not None else
+                                         (lagrange[i].bound, "lagrange", lagrange[i].iterations, lagrange[i].seconds))
+        rows.append({"instance": inst.name, "value": f"{value:.6f}", "bound": f"{bound:.6f}",
+                     "gap": f"{100 * (1 - value / bound) if bound > 0 else 0.0:.3f}%", "method": method, "source": source,
+                     "iterations": steps, "seconds": f"{seconds:.3f}"})
+    return rows
 
 
 def start_bound(inst: Instance, start: list[list[int]] | None, iterations: int) -> dict | None:

@@ -39,7 +39,7 @@ DAY_MEMORY_SHARE = 0.25  # of the machine's memory, for one batched solve of day
 # in one batched call, each re-solve started from the plan it replaces (repair): no greedy rebuild
 # (1.6 s per ONERA-500 day), one tree simulation, a short batched recreate pass, no bound.
 DAY_SETTINGS = Settings().replace(warm_start="none", simulations=1, batch_rollouts=8, recreate_steps=50, recreate_lanes=32,
-                                  recreate_chains=1, bound_iterations=0)
+                                  recreate_chains=1, bound_iterations=0, proof_sets=0)
 
 
 @dataclass

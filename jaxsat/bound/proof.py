@@ -1,0 +1,120 @@
+"""Proofs of optimality for instances small enough to solve exactly, before the search.
+
+Where every orbit of an instance enumerates few window sets (the exact sets model of
+baselines/exact.py: one set per orbit, each task's value exact over the subsets of its orbits),
+CP-SAT proves the optimum of the 9-10 and 9-20 files in 0.01-0.7 s, and of the 9-30 files in
+0.5-5.5 s (1 worker). On those sparse instances the Lagrangian bound stays 1.3-1.7 % above the
+optimum (its duality gap: docs/RESULTS.md), so a proof is the only way to a tight bound there,
+and it ends the instance's solve: the pipeline skips the search and the bound for it.
+
+A proof is a certified OPTIMAL of the float64 problem (exact.py `_certify`: exact model, no
+repair, the checker's value within 1e-6 of the largest profit of the solver's bound); anything
+else (the effort ran out, the sets did not fit) is no proof, and the instance is solved as before.
+
+Effort: with a time limit, each instance's enumeration and solve get a deadline; without one,
+the enumeration is capped by states and CP-SAT by deterministic time (`effort`), so the same
+inputs give the same proofs on any machine.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..baselines.exact import orbit_window_sets, solve_exact
+from ..instance import Instance
+
+# The enumeration may do this much work (states visited x the orbit's windows, the inner loop's
+# steps: about 1.3 s of Python per million) per window set allowed, over all orbits: 20,000 sets
+# allow ~1.3 s, and a dense instance is turned down within that. The 9-20 files took 23-64
+# thousand steps, the 9-30 files 0.36-1.6 million.
+WORK_PER_SET = 50
+# With a time limit, the enumerations of all instances together get at most this share of the
+# proofs' seconds, so an instance too dense to prove costs little of its search's time.
+ENUMERATION_SHARE = 0.1
+# A task with more windows than this has no exact objective in the model (exact.py
+# `max_subset_orbits`: one boolean per subset of them): such an instance cannot be proven, and is not tried.
+MAX_TASK_WINDOWS = 10
+
+
+@dataclass(frozen=True)
+class Proof:
+    windows: list[list[int]]  # per orbit, the proven optimum's window sequence
+    value: float  # its checker value
+    bound: float  # CP-SAT's bound on the float objective (>= value, within its tolerance)
+    seconds: float  # enumeration and solve
+    window_sets: int  # sets in the model (all orbits)
+    details: dict  # the solver block's fields of the proof (status, model, scales, ...)
+
+    def block(self) -> dict:
+        """The `proof` entry of a schedule's solver block."""
+        return {"method": "cp-sat", "model": "sets", "status": "OPTIMAL", "value": self.value, "bound": self.bound,
+                "window_sets": self.window_sets,
+                "solver_seed": self.details.get("solver_seed"), "deterministic_time": self.details.get("deterministic_time")}
+
+
+def window_sets(inst: Instance, max_sets: int, deadline: float | None = None) -> list[list[tuple[int, ...]]] | None:
+    """Every orbit's `orbit_window_sets`, or None where the instance is not for the sets model:
+    more than `max_sets` sets in all, more than WORK_PER_SET x `max_sets` steps of enumeration,
+    past `deadline`, or a task with more than MAX_TASK_WINDOWS windows. Orbits with the most
+    windows go first, so a dense instance is turned down at its densest orbit."""
+    if max_sets <= 0:
+        return None
+    tasks = np.concatenate([o.task for o in inst.orbits] + [np.zeros(0, np.int64)])
+    if tasks.size and np.bincount(tasks).max() > MAX_TASK_WINDOWS:
+        return None
+    found: list = [None] * len(inst.orbits)
+    total, work = 0, WORK_PER_SET * max_sets
+    for k in sorted(range(len(inst.orbits)), key=lambda k: -inst.orbits[k].num_windows):
+        o, stats = inst.orbits[k], {}
+        sets = orbit_window_sets(o, max_sets - total, work // max(1, o.num_windows), deadline, stats)
+        if sets is None:
+            return None
+        found[k] = sets
+        total += len(sets)
+        work -= stats["states"] * max(1, o.num_windows)
+    return found
+
+
+def prove(inst: Instance, hint: list[list[int]] | None, max_sets: int, seconds: float | None = None,
+          effort: float = 2.0, seed: int = 0) -> Proof | None:
+    """The proven optimum of `inst`, or None. `hint`: a feasible schedule CP-SAT tries first.
+    `seconds`: a wall-clock limit on the whole attempt; without it, `effort` deterministic seconds
+    of CP-SAT (reproducible)."""
+    return prove_all([inst], [hint], max_sets, seconds, effort, seed)[0]
+
+
+def prove_all(instances: Sequence[Instance], hints: Sequence[list[list[int]] | None], max_sets: int,
+              seconds: float | None = None, effort: float = 2.0, seed: int = 0) -> list[Proof | None]:
+    """`prove` for each instance. With `seconds` for them all: first every enumeration, each with
+    its share of ENUMERATION_SHARE of them; then CP-SAT on the instances that fit, fewest window
+    sets first (the likeliest quick proofs), each given what is left divided by the attempts
+    left, so a quick proof leaves its time to the next."""
+    t0 = time.perf_counter()
+    sets, spent = [], []
+    for inst in instances:
+        e0 = time.perf_counter()
+        deadline = None if seconds is None else e0 + ENUMERATION_SHARE * seconds / len(instances)
+        sets.append(window_sets(inst, max_sets, deadline))
+        spent.append(time.perf_counter() - e0)
+    todo = sorted((i for i, s in enumerate(sets) if s is not None), key=lambda i: sum(len(s) for s in sets[i]))
+    out: list[Proof | None] = [None] * len(instances)
+    for n, i in enumerate(todo):
+        limit = effort if seconds is None else (seconds - (time.perf_counter() - t0)) / (len(todo) - n)
+        if limit > 0:
+            out[i] = _solve(instances[i], hints[i], sets[i], limit, seconds is None, seed, spent[i])
+    return out
+
+
+def _solve(inst: Instance, hint, sets, limit: float, deterministic: bool, seed: int, enumeration: float) -> Proof | None:
+    t0 = time.perf_counter()
+    r = solve_exact(inst, time_limit=limit, seed=seed, workers=1, deterministic=deterministic, model_kind="sets",
+                    max_subset_orbits=MAX_TASK_WINDOWS, hint=hint, window_sets=sets)
+    if r.status != "OPTIMAL":
+        return None
+    windows = [[o["window"] for o in seq] for seq in r.document["orbits"]]
+    seconds = enumeration + time.perf_counter() - t0
+    return Proof(windows, r.value, max(r.value, r.bound), seconds, sum(len(s) for s in sets), r.document["solver"])

@@ -1,0 +1,141 @@
+"""Proofs of small instances (bound/proof.py) and the pipeline's use of them: a proof is the
+brute-force optimum, a proven instance skips the search and carries its optimum as its bound, and
+an instance the proof cannot take is solved as before."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from jaxsat.baselines.greedy import greedy_windows
+from jaxsat.bound.proof import MAX_TASK_WINDOWS, prove, prove_all, window_sets
+from jaxsat.check import check_schedule
+from jaxsat.instance import load_instance
+from jaxsat.pipeline import solve_instances
+from jaxsat.schedule import checked_document, realize
+from jaxsat.settings import Settings
+
+from reference import brute_force_optimum, random_tiny_instance
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+# small budgets for the instances a proof does not close
+FAST = Settings(simulations=16, batch_rollouts=32, recreate_lanes=16, recreate_steps=20, bound_iterations=20)
+
+
+@pytest.mark.parametrize("agile", [True, False])
+def test_a_proof_is_the_brute_force_optimum(agile):
+    rng = np.random.default_rng(20261224 + agile)
+    for n in range(20):
+        inst = random_tiny_instance(rng, f"proof-{n:02d}", agile=agile)
+        p = prove(inst, greedy_windows(inst) if n % 2 else None, 20_000)
+        want = brute_force_optimum(inst)
+        assert p is not None, inst.name
+        assert p.value == pytest.approx(want, abs=1e-9), inst.name
+        assert want - 1e-9 <= p.bound <= p.value + 1e-6 * max(1.0, float(inst.profit.max())), inst.name
+        _, report = checked_document(inst, realize(inst, p.windows), {"name": "test"})
+        assert report.feasible and report.value == pytest.approx(p.value, abs=1e-12)
+
+
+def test_a_proof_reaches_the_optimum_the_search_missed():
+    """9-10_s0_06: the default search stayed at 99.17 % of its optimum at 10 s (three tasks must
+    move over three orbits at once); the proof is that optimum, data/optima.json's."""
+    inst = load_instance(DATA / "sets" / "9-10" / "9-10_s0_06.json")
+    optimum = json.loads((DATA / "optima.json").read_text())["optima"][inst.name]["value"]
+    p = prove(inst, greedy_windows(inst), 20_000)
+    assert p is not None and p.value == pytest.approx(optimum, abs=1e-6)
+    assert p.window_sets == sum(len(s) for s in window_sets(inst, 20_000))
+
+
+def test_no_proof_where_the_instance_is_too_dense_or_time_is_short(tiny_instances):
+    inst = tiny_instances[0]
+    sets = window_sets(inst, 20_000)
+    total = sum(len(s) for s in sets)
+    assert total >= 2
+    assert window_sets(inst, total) is not None and window_sets(inst, total - 1) is None
+    assert window_sets(inst, 0) is None and prove(inst, None, 0) is None
+    assert prove(inst, None, 20_000, seconds=1e-9) is None  # the deadline passed before CP-SAT could start
+    # a task with more windows than the exact objective enumerates the subsets of
+    many = dataclasses.replace(inst, orbits=[inst.orbits[0]] * (MAX_TASK_WINDOWS + 1))
+    assert window_sets(many, 20_000) is None
+    assert window_sets(dataclasses.replace(inst, orbits=[inst.orbits[0]] * MAX_TASK_WINDOWS), 20_000) is not None
+
+
+def test_prove_all_shares_its_seconds_and_is_reproducible_without_them(tiny_instances):
+    some = tiny_instances[:4]
+    hints = [greedy_windows(inst) for inst in some]
+    a = prove_all(some, hints, 20_000)
+    b = prove_all(some, hints, 20_000)
+    assert all(p is not None for p in a)
+    assert [p.windows for p in a] == [p.windows for p in b]  # deterministic time: the same proofs
+    assert prove_all(some, hints, 20_000, seconds=0.0) == [None] * 4
+
+
+def test_solve_skips_the_search_of_a_proven_instance(tiny_instances):
+    some = tiny_instances[:6]
+    results = solve_instances(some, FAST)
+    for inst, r in zip(some, results):
+        solver = r.document["solver"]
+        assert r.winner == "proof" and solver["winner"] == "proof" and r.rollouts == 0, inst.name
+        assert r.report.value == pytest.approx(brute_force_optimum(inst), abs=1e-9), inst.name
+        report = check_schedule(inst, r.document)
+        assert report.feasible and report.value == pytest.approx(r.report.value, abs=1e-12)
+        assert solver["bound"]["method"] == "proof" and solver["bound"]["value"] >= r.report.value
+        bound = solver["bound"]["value"]
+        assert solver["bound"]["gap"] == pytest.approx(1.0 - r.report.value / bound if bound > 0 else 0.0, abs=1e-15)
+        assert solver["proof"]["status"] == "OPTIMAL" and solver["times"]["proof_seconds"] > 0
+
+
+def test_open_and_proven_instances_come_back_in_input_order(tiny_instances):
+    """With `proof_sets` between two instances' set counts, one is proven and the other searched;
+    both come back where they were, checked, and the searched one has its Lagrangian bound."""
+    counts = [sum(len(s) for s in window_sets(inst, 20_000)) for inst in tiny_instances]
+    small, large = int(np.argmin(counts)), int(np.argmax(counts))
+    assert counts[small] < counts[large]
+    order = [tiny_instances[large], tiny_instances[small]]
+    results = solve_instances(order, FAST.replace(proof_sets=counts[small]))
+    assert [r.instance.name for r in results] == [inst.name for inst in order]
+    searched, proven = results
+    assert proven.winner == "proof" and searched.winner != "proof" and searched.rollouts > 0
+    assert searched.document["solver"]["bound"]["method"] == "lagrange"
+    for inst, r in zip(order, results):
+        assert check_schedule(inst, r.document).feasible
+        assert r.document["solver"]["bound"]["value"] >= brute_force_optimum(inst) - 1e-9
+
+
+def test_proof_sets_zero_and_the_gap_limit(tiny_instances):
+    inst = tiny_instances[1]
+    off = solve_instances([inst], FAST.replace(proof_sets=0))[0]
+    assert off.winner != "proof" and off.rollouts > 0 and "proof" not in off.document["solver"]
+    limited = solve_instances([inst], FAST.replace(gap_limit=1.0))[0]
+    assert limited.winner == "proof" and limited.document["solver"]["bound"]["within_gap_limit"] is True
+
+
+def test_solve_command_writes_proven_schedules_the_same_twice(tmp_path):
+    """`jaxsat solve` on two 9-10 files: both proven (winner "proof", the optimum of
+    data/optima.json), summary.csv's bound and gap are the files', and a second run writes the
+    same files but for their times."""
+    import csv
+
+    from jaxsat.cli import main
+
+    files = sorted((DATA / "sets" / "9-10").glob("*.json"))[:2]
+    optima = json.loads((DATA / "optima.json").read_text())["optima"]
+    docs = []
+    for run in ("a", "b"):
+        assert main(["solve", *map(str, files), "--out", str(tmp_path / run), "--quiet", "--seed", "2"]) == 0
+        docs.append({p.name: json.loads(p.read_text()) for p in sorted((tmp_path / run).glob("*.schedule.json"))})
+    rows = {r["instance"]: r for r in csv.DictReader(open(tmp_path / "a" / "summary.csv"))}
+    for f in files:
+        inst = load_instance(f)
+        doc = docs[0][f"{inst.name}.schedule.json"]
+        assert check_schedule(inst, doc).feasible and doc["solver"]["winner"] == rows[inst.name]["winner"] == "proof"
+        assert doc["expected_value"] == pytest.approx(optima[inst.name]["value"], abs=1e-6)
+        bound = doc["solver"]["bound"]
+        assert float(rows[inst.name]["bound"]) == pytest.approx(bound["value"], abs=1e-6)
+        assert float(rows[inst.name]["gap"]) == pytest.approx(1 - doc["expected_value"] / bound["value"], abs=2e-6)
+        assert doc["solver"]["config"]["proof_sets"] == 20_000
+    for a, b in zip(docs[0].values(), docs[1].values()):
+        for d in (a, b):
+            d["solver"].pop("times")
+        assert a == b

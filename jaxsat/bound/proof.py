@@ -27,10 +27,10 @@ import numpy as np
 from ..baselines.exact import orbit_window_sets, solve_exact
 from ..instance import Instance
 
-# The enumeration may do this much work (states visited x the orbit's windows, the inner loop's
-# steps: about 1.3 s of Python per million) per window set allowed, over all orbits: 20,000 sets
-# allow ~1.3 s, and a dense instance is turned down within that. The 9-20 files took 23-64
-# thousand steps, the 9-30 files 0.36-1.6 million.
+# The enumeration may do this much work (states visited x the orbit's windows: about 0.85 s per
+# million on 9-30) per window set allowed, over all orbits: 20,000 sets allow ~1 s, and a dense
+# instance is turned down within that. The 9-20 files took 23-64 thousand, the 9-30 files
+# 0.36-1.6 million.
 WORK_PER_SET = 50
 # With a time limit, the enumerations of all instances together get at most this share of the
 # proofs' seconds, so an instance too dense to prove costs little of its search's time.

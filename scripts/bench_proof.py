@@ -1,0 +1,60 @@
+"""How long the proofs of small instances take (jaxsat/bound/proof.py): per file of each set, the
+window sets its orbits enumerate, the enumeration's and CP-SAT's seconds (1 worker, hinted with
+greedy's schedule, `--seconds` wall-clock each) and the status, against data/optima.json; one JSON
+row per file, a summary line per set.
+
+    .venv/bin/python scripts/bench_proof.py --sets 9-10 9-20 9-30 --seconds 10 --out results/proof.jsonl
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from jaxsat.baselines.exact import solve_exact
+from jaxsat.baselines.greedy import greedy_windows
+from jaxsat.bound.proof import MAX_TASK_WINDOWS, window_sets
+from jaxsat.instance import load_instance
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sets", nargs="*", default=["9-10", "9-20", "9-30"], help="folders of data/sets")
+    ap.add_argument("--seconds", type=float, default=10.0, help="CP-SAT's wall-clock limit per file")
+    ap.add_argument("--max-sets", type=int, default=20_000, help="the most window sets (solve's --proof-sets)")
+    ap.add_argument("--out", type=Path, help="JSON rows (default: printed only)")
+    args = ap.parse_args()
+    optima = json.loads((ROOT / "data" / "optima.json").read_text())["optima"]
+    rows = []
+    for name in args.sets:
+        done = []
+        for path in sorted((ROOT / "data" / "sets" / name).glob("*.json")):
+            inst = load_instance(path)
+            t0 = time.perf_counter()
+            sets = window_sets(inst, args.max_sets)
+            enumeration = time.perf_counter() - t0
+            row = {"set": name, "instance": inst.name, "window_sets": None, "enumeration_s": enumeration, "status": "too many sets"}
+            if sets is not None:
+                t1 = time.perf_counter()
+                r = solve_exact(inst, time_limit=args.seconds, workers=1, model_kind="sets", max_subset_orbits=MAX_TASK_WINDOWS,
+                                hint=greedy_windows(inst), window_sets=sets)
+                row.update(window_sets=sum(len(s) for s in sets), solve_s=time.perf_counter() - t1, status=r.status, value=r.value,
+                           optimum=optima.get(inst.name, {}).get("value"))
+            rows.append(row)
+            done.append(row)
+            print(json.dumps(row), flush=True)
+        proven = [r for r in done if r["status"] == "OPTIMAL"]
+        times = sorted(r["enumeration_s"] + r["solve_s"] for r in proven)
+        span = f", {times[0]:.2f}-{times[-1]:.2f} s" if times else ""
+        print(f"# {name}: {len(proven)}/{len(done)} proven within {args.seconds:g} s{span}", flush=True)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+
+if __name__ == "__main__":
+    main()

@@ -281,8 +281,8 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ma
         params.interleave_search = True
     if window_sets is not None:
         # CP-SAT's presolve cost the sets model more than it saved: off, the 9-20 files were proven
-        # in 0.1-0.7 s instead of 0.3-3.1 s (one file not within 3 s), the 9-30 files in 0.5-5.5 s
-        # where none was within 10 s (1 worker; docs/RESULTS.md, "Proofs of small instances").
+        # in 0.1-0.7 s instead of 0.3-3.1 s (one file not within 3 s), the 9-30 files in 1.0-5.4 s
+        # where 2 of 10 were within 10 s (1 worker; docs/RESULTS.md, "Proofs of small instances").
         # Without presolve the hint is also kept as given.
         params.cp_model_presolve = False
     if deterministic:

@@ -2,8 +2,8 @@
 
 Where every orbit of an instance enumerates few window sets (the exact sets model of
 baselines/exact.py: one set per orbit, each task's value exact over the subsets of its orbits),
-CP-SAT proves the optimum of the 9-10 and 9-20 files in 0.01-0.7 s, and of the 9-30 files in
-0.5-5.5 s (1 worker). On those sparse instances the Lagrangian bound stays 1.3-1.7 % above the
+CP-SAT proves the optimum of the 9-10 and 9-20 files in 0.02-0.5 s, and of 9 of the 10 9-30
+files in 1.0-4.3 s, the enumeration included (1 worker, greedy's hint; scripts/bench_proof.py). On those sparse instances the Lagrangian bound stays 1.3-1.7 % above the
 optimum (its duality gap: docs/RESULTS.md), so a proof is the only way to a tight bound there,
 and it ends the instance's solve: the pipeline skips the search and the bound for it.
 
@@ -11,9 +11,9 @@ A proof is a certified OPTIMAL of the float64 problem (exact.py `_certify`: exac
 repair, the checker's value within 1e-6 of the largest profit of the solver's bound); anything
 else (the effort ran out, the sets did not fit) is no proof, and the instance is solved as before.
 
-Effort: with a time limit, each instance's enumeration and solve get a deadline; without one,
-the enumeration is capped by states and CP-SAT by deterministic time (`effort`), so the same
-inputs give the same proofs on any machine.
+Effort: the enumeration is capped by its work (WORK_PER_SET); with a time limit each instance's
+enumeration and solve also get a deadline; without one CP-SAT gets `effort` deterministic
+seconds, so the same inputs give the same proofs on any machine.
 """
 
 from __future__ import annotations

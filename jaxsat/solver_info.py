@@ -16,9 +16,9 @@ from .provenance import runtime_info
 
 @dataclass(frozen=True)
 class SolverInfo:
-    name: str  # "jaxsat-mcts", "greedy", "cp-sat"
+    name: str  # "jaxsat-mcts", "greedy", "cp-sat" (also a solve's proven instance), "scip"
     variant: str  # avg, max, rollout, greedy, cp-sat
-    winner: str  # the candidate written: tree, incumbent, greedy, ascent, cp-sat
+    winner: str  # the candidate written: tree, incumbent, greedy, ascent, recreate, hint, cp-sat, proof
     times: dict  # seconds per stage; "seconds" is the total where a solver knows it
     seed: int | None = None
     repaired: int = 0  # observations dropped when replayed in float64 (numerics.py)

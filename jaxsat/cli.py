@@ -204,11 +204,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="fixed-window instances: memory labels per orbit in the DP (more: tighter and slower; default"
                             " by the batch's size, 384 on the 9-orbit sets; a solve under a time limit takes more where"
                             " its share pays for them)")
-    bound.add_argument("--proof-sets", type=int, default=20_000, metavar="N",
+    bound.add_argument("--proof-sets", type=int, default=Settings.proof_sets, metavar="N",
                        help="prove the optimum first (CP-SAT) where an instance's orbits have at most N window sets in all"
-                            " (default 20000; 0: the Lagrangian bound only)")
-    bound.add_argument("--proof-effort", type=float, default=2.0, metavar="SECONDS",
-                       help="CP-SAT's deterministic seconds per proof (default 2)")
+                            f" (default {Settings.proof_sets}, as solve's; 0: the Lagrangian bound only)")
+    bound.add_argument("--proof-effort", type=float, default=Settings.proof_effort, metavar="SECONDS",
+                       help=f"CP-SAT's deterministic seconds per proof (default {Settings.proof_effort:g}, as solve's)")
     bound.add_argument("--schedules", type=_path, metavar="DIR",
                        help="a solve output folder: its schedules start the prices, and their gap is printed (default: greedy's)")
     bound.add_argument("--devices", type=int, help=RULES["devices"].help + "; the time-indexed steps of agile instances are"

@@ -72,11 +72,9 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     proofs = _prove(instances, settings, warm, hints, None if limit is None else PROOF_SHARE * limit)
     # the open instances' search loses the proofs' time and the proven instances' share of the warm start
     left = [i for i, p in enumerate(proofs) if p is None]
-    spent = time.perf_counter() - t0 + warm.seconds * (len(instances) - len(left)) / len(instances)
+    spent = time.perf_counter() - t0 + warm.seconds * (len(instances) - len(left)) / max(1, len(instances))
     if search_limit is not None:
         search_limit = max(0.0, search_limit - spent)
-    if len(left) == len(instances):
-        return _solve_open(instances, settings, progress, shape, hints, warm, reserve, search_limit)
     out: list = [_proven(inst, p, settings, warm, i) if p is not None else None for i, (inst, p) in enumerate(zip(instances, proofs))]
     if left:
         sub = WarmStart([warm.windows[i] for i in left], [warm.complete[i] for i in left], warm.seconds * len(left) / len(instances))

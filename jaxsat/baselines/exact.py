@@ -163,13 +163,17 @@ def solve_exact(
     does not apply) or "circuit". `hint`: a feasible schedule's window sequences per orbit (e.g.
     greedy's), given to the solver as its first solution to try. `details`: extra fields for the
     schedule's solver block (the CLI's Lagrangian bound). `window_sets`: every orbit's
-    `orbit_window_sets`, already enumerated (bound/proof.py); the sets model then uses them.
+    `orbit_window_sets`, already enumerated (bound/proof.py): the sets model on them, whatever
+    `model_kind` says.
 
     With `deterministic`, "auto" never picks flow: SCIP has no deterministic time limit, so a flow
     solve stopped by its limit is not reproducible (one that finishes is)."""
     if model_kind not in EXACT_MODELS:
         raise ValueError(f"model_kind must be one of {', '.join(EXACT_MODELS)}, got {model_kind!r}")
     t_build = time.perf_counter()
+    if window_sets is not None:  # the sets model, whatever `model_kind` says
+        return _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, max_subset_orbits, hint, t_build,
+                            details or {})
     if model_kind == "flow" and deterministic:
         raise ValueError("the flow model (SCIP) has no deterministic time limit; use sets or circuit")
     if model_kind == "flow" or (model_kind == "auto" and not deterministic):
@@ -178,9 +182,6 @@ def solve_exact(
             return _solve_flow(inst, arcs, time_limit, seed, workers, max_subset_orbits, hint, t_build, details or {})
         if model_kind == "flow":
             raise ValueError(f"{inst.name}: the flow model needs fixed windows (no slack) in every orbit; use the circuit model")
-    if window_sets is not None:
-        return _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, max_subset_orbits, hint, t_build,
-                            details or {})
     if model_kind in ("auto", "sets"):
         window_sets = []
         for o in inst.orbits:  # stop at the first orbit too dense to enumerate

@@ -240,3 +240,36 @@ def plain_recreate(problem, seq: list[list[int]], k: int, cut: int, resume: int,
         last = j
         out.append(j)
     return out, resume
+
+
+def depth_first_window_sets(orbit: Orbit) -> set[frozenset[int]]:
+    """The window sets no one extra window keeps feasible, by a plain depth-first walk over orders
+    (Pareto-pruned per (set, last window) on finish time and energy), in the checker's arithmetic:
+    the scalar loop `exact.orbit_window_sets` replaced."""
+    from jaxsat.numerics import TIME_TOL, budget_tolerance
+
+    o = orbit
+    memory_cap = o.memory_capacity + budget_tolerance(o.memory_capacity)
+    energy_cap = o.energy_capacity + budget_tolerance(o.energy_capacity)
+    start, latest_start = o.start - o.origin, o.latest_start - o.origin
+    found = {frozenset()}
+    fronts: dict[tuple[frozenset, int], list[tuple[float, float]]] = {}
+
+    def visit(chosen: frozenset, last: int | None, ready: float, mem: float, energy: float) -> None:
+        if last is not None:
+            front = fronts.setdefault((chosen, last), [])
+            if any(r <= ready and e <= energy for r, e in front):
+                return
+            front[:] = [(r, e) for r, e in front if not (ready <= r and energy <= e)] + [(ready, energy)]
+            found.add(chosen)
+        for j in range(o.num_windows):
+            if j in chosen:
+                continue
+            mem2 = mem + o.memory_rate * o.duration[j]
+            e2 = energy + o.energy_rate * o.duration[j] + (0.0 if last is None else o.slew_energy[last, j])
+            earliest = start[j] if last is None else max(start[j], ready + o.setup_time[last, j])
+            if mem2 <= memory_cap and e2 <= energy_cap and earliest <= latest_start[j] + TIME_TOL:
+                visit(chosen | {j}, j, float(min(earliest, latest_start[j]) + o.duration[j]), mem2, e2)
+
+    visit(frozenset(), None, 0.0, 0.0, 0.0)
+    return {s for s in found if not any(s | {j} in found for j in range(o.num_windows) if j not in s)}

@@ -12,6 +12,7 @@ from jaxsat.cli import main
 from jaxsat.engine import Solver
 from jaxsat.generate import generate_instance
 from jaxsat.instance import load_instance
+from jaxsat.schedule import realize_orbit
 
 from conftest import FIXTURES, SMALL
 from reference import brute_force_optimum, plain_greedy_windows, random_tiny_instance
@@ -113,6 +114,36 @@ def test_window_sets_are_exactly_the_feasible_maximal_sets(tiny_instances):
                     if any(realize_orbit(o, list(order))[1] == 0 for order in itertools.permutations(subset)):
                         assert any(set(subset) <= k for k in kept), (inst.name, subset)
             assert orbit_window_sets(o, 0) is None or sets == [()]
+
+
+def test_window_sets_equal_the_plain_depth_first_walk(tiny_instances):
+    """The breadth-first enumeration finds the sets the plain depth-first walk does, on real orbits
+    (9-10, 9-20), agile tiny ones and one of 70 windows (two words per set), and turns down what
+    its caps say."""
+    from jaxsat.baselines.exact import orbit_window_sets
+    from jaxsat.instance import Orbit
+
+    from reference import depth_first_window_sets
+
+    files = [FIXTURES.parent.parent / "data" / "sets" / s / f"{s}_s0_0{i}.json" for s in ("9-10", "9-20") for i in (0, 1, 5)]
+    orbits = [o for f in files for o in load_instance(f).orbits] + [o for inst in tiny_instances for o in inst.orbits]
+    rng = np.random.default_rng(7)
+    w = 70  # fixed windows 10 s apart, memory for three of them, a setup that rules out neighbours
+    start = np.arange(w) * 10.0 + rng.uniform(0, 1, w)
+    orbits.append(Orbit(memory_capacity=3.0, memory_rate=1.0, energy_capacity=100.0, energy_rate=0.0,
+                        task=np.arange(w), start=start, end=start + 1.0, duration=np.ones(w), latest_start=start.copy(),
+                        p=np.full(w, 0.5), setup_time=np.full((w, w), 12.0), slew_energy=np.zeros((w, w))))
+    for o in orbits:
+        stats: dict = {}
+        sets = orbit_window_sets(o, 100_000, stats=stats)
+        assert sets is not None
+        assert {frozenset(s) for s in sets} == depth_first_window_sets(o) and len(set(sets)) == len(sets)
+        assert all(realize_orbit(o, list(seq))[1] == 0 for seq in sets)  # each comes in a feasible order
+        if len(sets) > 1:
+            assert orbit_window_sets(o, len(sets) - 1) is None  # past max_sets
+            assert orbit_window_sets(o, 100_000, max_states=stats["states"] - 1) is None
+            assert orbit_window_sets(o, 100_000, deadline=0.0) is None
+    assert len(sets) == sum(1 for a in range(w) for b in range(a + 2, w) for c in range(b + 2, w))  # every 3 non-neighbours
 
 
 def test_every_model_agrees_on_a_9_10_optimum():

@@ -16,7 +16,7 @@ applies to every orbit of the instance:
   is the checker's, and a solution the checker has to repair is never called OPTIMAL. Arc graphs
   with a cycle (zero-length windows within the tolerance of each other) are left to the others.
 - "sets" (agile windows, small orbits): every window set an orbit can observe is enumerated in
-  float64 with the checker's arithmetic (depth-first over sequences, Pareto-pruned on finish time
+  float64 with the checker's arithmetic (breadth-first by set size, Pareto-pruned on finish time
   and energy per (set, last window)); sets that some one-window extension keeps feasible are
   dropped, since adding an observation never lowers the objective. The model picks exactly one set
   per orbit (CP-SAT). This is each orbit's convex hull. Used when every orbit has at most
@@ -595,11 +595,18 @@ def orbit_window_sets(o, max_sets: int, max_states: int | None = None, deadline:
                       stats: dict | None = None) -> list[tuple[int, ...]] | None:
     """A feasible order of every window set of orbit `o` that no single extra window keeps feasible
     (a superset of the maximal feasible sets; the empty set when nothing fits), or None when there
-    are more than `max_sets` of them, the search visits more than `max_states` (default 5 x
-    `max_sets`) states, or `time.perf_counter()` passes `deadline` (checked every 256 states).
-    `stats`, where given, receives the states visited ("states").
+    are more than `max_sets` of them, the search keeps more than `max_states` (default 5 x
+    `max_sets`) states, one set size extends to more than `_CHILDREN_PER_STATE` x `max_states`
+    sequences (a memory guard), or `time.perf_counter()` passes `deadline` (checked every chunk).
+    `stats`, where given, receives the states kept ("states").
 
-    The arithmetic is `schedule.realize_orbit`'s: earliest starts in float64, the checker's tolerance."""
+    Breadth-first by set size: a state is (set, last window, finish time, memory, energy) with its
+    order; each size's states are Pareto-pruned per (set, last window) on (finish, energy), which
+    keeps every set that has a feasible order (a pruned state's extensions fit the state that
+    prunes it), then every state is extended by every window at once. A set of size L is dropped
+    where a set of size L + 1 holds it plus one window. The arithmetic is
+    `schedule.realize_orbit`'s: earliest starts in float64, the checker's tolerance. (It replaced
+    a depth-first loop over single states, 6-12x slower on 9-30 and 9-40 for the same sets.)"""
     w = o.num_windows
     dur = o.duration
     memory_need = o.memory_rate * dur
@@ -609,46 +616,124 @@ def orbit_window_sets(o, max_sets: int, max_states: int | None = None, deadline:
     start = o.start - o.origin  # orbit-local times (numerics.py)
     latest_start = o.latest_start - o.origin
     latest = latest_start + TIME_TOL
-    found: dict[int, tuple[int, ...]] = {0: ()}
-    frontier: dict[tuple[int, int], list[tuple[float, float]]] = {}  # (set, last) -> Pareto (ready, energy)
-    stack = [
-        (1 << j, j, float(start[j] + dur[j]), memory_need[j], energy_need[j], (j,))
-        for j in range(w)
-        if memory_need[j] <= memory_cap and energy_need[j] <= energy_cap and start[j] <= latest[j]
-    ]
+    cap = 5 * max_sets if max_states is None else max_states
+    bits = _MaskBits(w)
+    first = np.flatnonzero((memory_need <= memory_cap) & (energy_need <= energy_cap) & (start <= latest))
+    level = _Level(first[:, None], first, start[first] + dur[first], memory_need[first], energy_need[first],
+                   bits.of(first[:, None]))
+    kept: list[tuple[int, ...]] = [] if len(first) else [()]
+    smaller = None  # the previous size's distinct sets: (words [U, K], one order each [U, L - 1])
     states = 0
     if stats is not None:
         stats["states"] = 0
-    while stack:
-        mask, last, ready, mem, energy, seq = stack.pop()
-        points = frontier.setdefault((mask, last), [])
-        if any(r <= ready and e <= energy for r, e in points):
-            continue  # another order of this set, ending at `last`, finishes earlier with less energy
-        points[:] = [(r, e) for r, e in points if not (ready <= r and energy <= e)] + [(ready, energy)]
-        states += 1
+    while len(level.last):
+        level = level.pareto(w)
+        states += len(level.last)
         if stats is not None:
             stats["states"] = states
-        if states > (5 * max_sets if max_states is None else max_states):
+        if states > cap or (deadline is not None and time.perf_counter() > deadline):
             return None
-        if deadline is not None and not states & 255 and time.perf_counter() > deadline:
-            return None
-        found.setdefault(mask, seq)
-        # every extension at once, in the same float64 operations as one window at a time; pushed
-        # in window order, so the search visits what the scalar loop did (the same sets on every
-        # orbit of 9-10..9-30, 9-60, ONERA-500 and 200 tiny instances; 0.41 s instead of 0.50 on
-        # 9-30_s0_00, 1.0 s instead of 2.7 to turn a 9-60 file down)
-        mem2 = mem + memory_need
-        e2 = energy + energy_need + o.slew_energy[last]
-        earliest = np.maximum(start, ready + o.setup_time[last])
-        fits = (mem2 <= memory_cap) & (e2 <= energy_cap) & (earliest <= latest)
-        fits[list(seq)] = False
-        finish = np.minimum(earliest, latest_start) + dur
-        for j in np.flatnonzero(fits).tolist():
-            stack.append((mask | 1 << j, j, float(finish[j]), mem2[j], e2[j], seq + (j,)))
-    # a set is dropped where one more window keeps it feasible: mark each set's one-smaller subsets
-    extended = {mask ^ 1 << j for mask, seq in found.items() for j in seq}
-    kept = [seq for mask, seq in found.items() if mask not in extended]
+        sets = level.distinct_sets()
+        if smaller is not None:
+            kept += bits.not_extended(smaller, *sets)
+            if len(kept) > max_sets:
+                return None
+        smaller = sets
+        # every state extended by every window at once, in row chunks that bound the matrices' size
+        parts = []
+        for lo in range(0, len(level.last), max(1, _CHUNK // max(1, w))):
+            rows = slice(lo, lo + max(1, _CHUNK // max(1, w)))
+            seq, last = level.seq[rows], level.last[rows]
+            mem2 = level.memory[rows, None] + memory_need[None, :]
+            e2 = level.energy[rows, None] + energy_need[None, :] + o.slew_energy[last]
+            earliest = np.maximum(start[None, :], level.ready[rows, None] + o.setup_time[last])
+            fits = (mem2 <= memory_cap) & (e2 <= energy_cap) & (earliest <= latest[None, :])
+            fits[np.arange(len(last))[:, None], seq] = False
+            s, j = np.nonzero(fits)
+            parts.append((s + lo, j, np.minimum(earliest[s, j], latest_start[j]) + dur[j], mem2[s, j], e2[s, j]))
+            if sum(len(p[1]) for p in parts) > _CHILDREN_PER_STATE * cap or (
+                    deadline is not None and time.perf_counter() > deadline):
+                return None
+        s, j, finish, mem, energy = (np.concatenate(x) for x in zip(*parts))
+        level = _Level(np.hstack([level.seq[s], j[:, None]]), j, finish, mem, energy, bits.toggle(level.words[s], j))
+    if smaller is not None:
+        kept += [tuple(r) for r in smaller[1].tolist()]
     return kept if len(kept) <= max_sets else None
+
+
+_CHUNK = 1 << 18  # (states x windows) elements per extension chunk
+_CHILDREN_PER_STATE = 16  # a memory guard: one size's extensions, before pruning, per state allowed
+
+
+class _MaskBits:
+    """Window sets of an orbit with `w` windows as rows of ceil(w / 64) uint64 words."""
+
+    def __init__(self, w: int):
+        self.word = np.arange(w) // 64
+        self.bit = np.left_shift(np.uint64(1), (np.arange(w) % 64).astype(np.uint64))
+        self.words = max(1, -(-w // 64))
+
+    def of(self, seqs: np.ndarray) -> np.ndarray:
+        """[N, L] window indices -> [N, K] words."""
+        out = np.zeros((len(seqs), self.words), np.uint64)
+        for col in seqs.T:
+            out[np.arange(len(col)), self.word[col]] ^= self.bit[col]
+        return out
+
+    def toggle(self, words: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """A copy of `words` with window j[n] flipped in row n: added where absent, removed where held."""
+        out = words.copy()
+        out[np.arange(len(j)), self.word[j]] ^= self.bit[j]
+        return out
+
+    def not_extended(self, smaller, words: np.ndarray, seqs: np.ndarray) -> list[tuple[int, ...]]:
+        """The orders of `smaller`'s sets that no set in `words` holds plus one window."""
+        small_words, small_seqs = smaller
+        size = seqs.shape[1]
+        less_one = self.toggle(np.repeat(words, size, axis=0), seqs.reshape(-1))  # every set less each of its windows
+        ids = mask_ids(np.vstack([small_words, less_one]))
+        extended = np.isin(ids[: len(small_words)], ids[len(small_words):])
+        return [tuple(r) for r in small_seqs[~extended].tolist()]
+
+
+def mask_ids(words: np.ndarray) -> np.ndarray:
+    """[N, K] words -> [N] ids, equal where the rows are, increasing with the rows' order."""
+    if words.shape[1] == 1:
+        return np.unique(words[:, 0], return_inverse=True)[1].reshape(-1)
+    return np.unique(words, axis=0, return_inverse=True)[1].reshape(-1)
+
+
+@dataclass
+class _Level:
+    """The states of one set size L (N of them) in orbit_window_sets."""
+
+    seq: np.ndarray  # [N, L] int: the windows in order
+    last: np.ndarray  # [N] int: seq[:, -1]
+    ready: np.ndarray  # [N] float64: the last observation's finish, orbit-local
+    memory: np.ndarray  # [N] float64
+    energy: np.ndarray  # [N] float64: observations and slews
+    words: np.ndarray  # [N, K] uint64: the set
+
+    def pareto(self, w: int) -> _Level:
+        """The states no other state of the same (set, last) beats on both finish and energy (of
+        equal ones, one): sorted by (set, last, finish, energy), a state stays where every earlier
+        state of its group used more energy."""
+        group = mask_ids(self.words) * max(1, w) + self.last
+        order = np.lexsort((self.energy, self.ready, group))
+        group = group[order]
+        energy_rank = np.unique(self.energy[order], return_inverse=True)[1].reshape(-1)
+        # a running minimum of the energy ranks that restarts at each group: every group's keys lie
+        # below the previous group's
+        key = energy_rank - (np.cumsum(np.r_[True, group[1:] != group[:-1]]) - 1) * (len(order) + 1)
+        earlier = np.r_[np.iinfo(np.int64).max, np.minimum.accumulate(key)[:-1]]
+        keep = order[earlier > key]
+        return _Level(self.seq[keep], self.last[keep], self.ready[keep], self.memory[keep], self.energy[keep],
+                      self.words[keep])
+
+    def distinct_sets(self) -> tuple[np.ndarray, np.ndarray]:
+        """(words [U, K], one order each [U, L]) of the U distinct sets, in the words' order."""
+        _, first = np.unique(mask_ids(self.words), return_index=True)
+        return self.words[first], self.seq[first]
 
 
 def _orbit_sets(model, sets: list[tuple[int, ...]], k: int, w: int, chosen: dict) -> list[tuple[tuple[int, ...], object]]:

@@ -44,8 +44,11 @@ WARM_START_SHARE = 0.3
 # With a time limit, the upper bound (bound/lagrange.py) gets this share of it, after the search.
 BOUND_SHARE = 0.1
 # ... and the proofs of small instances (bound/proof.py) at most this share, before the search:
-# what they leave unused goes to the search.
-PROOF_SHARE = 0.1
+# what they leave unused goes to the search. Only instances whose window sets fit `proof_sets`
+# spend it (the dense ones are turned down in the enumeration's 5 % of it); for those a proof is
+# worth more than the search's last 30 %: 9-30 at 10 s per file, 9 of 10 proven with 30 %
+# against 5 with 10 % (the tenth, searched, reached its optimum too).
+PROOF_SHARE = 0.3
 # Dual steps between the bound's clock checks, with a time limit (True) and without.
 BOUND_CHUNK = {True: 10, False: 50}
 # The `winner` a schedule names when the improvement pass raised it (summary.csv's column).
@@ -69,25 +72,32 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
     search_limit = None if limit is None else limit - (reserve or 0.0)
     warm = _warm_start(instances, settings, search_limit)
     t0 = time.perf_counter()
-    proofs = _prove(instances, settings, warm, hints, None if limit is None else PROOF_SHARE * limit)
+    starts = _proof_hints(instances, warm, hints)
+    attempts = _prove(instances, settings, starts, None if limit is None else PROOF_SHARE * limit)
     # the open instances' search loses the proofs' time and the proven instances' share of the warm start
-    left = [i for i, p in enumerate(proofs) if p is None]
+    left = [i for i, a in enumerate(attempts) if a is None or not a.proven]
     spent = time.perf_counter() - t0 + warm.seconds * (len(instances) - len(left)) / max(1, len(instances))
     if search_limit is not None:
         search_limit = max(0.0, search_limit - spent)
-    out: list = [_proven(inst, p, settings, warm, i) if p is not None else None for i, (inst, p) in enumerate(zip(instances, proofs))]
+    out: list = [_proven(inst, a, settings, warm, i) if a is not None and a.proven else None
+                 for i, (inst, a) in enumerate(zip(instances, attempts))]
     if left:
+        # an attempt that found no proof may still have found a better schedule than its hint: the search starts there
+        better = [_better(instances[i], attempts[i], starts[i]) for i in left]
+        open_hints = [attempts[i].windows if b else None if hints is None else hints[i] for i, b in zip(left, better)]
+        hint_names = ["cp-sat" if b else "hint" for b in better]
         sub = WarmStart([warm.windows[i] for i in left], [warm.complete[i] for i in left], warm.seconds * len(left) / len(instances))
         solved = _solve_open([instances[i] for i in left], settings, progress, shape,
-                             None if hints is None else [hints[i] for i in left], sub, reserve, search_limit)
+                             open_hints if any(h is not None for h in open_hints) else None, sub, reserve, search_limit, hint_names)
         for i, r in zip(left, solved):
-            out[i] = r
+            out[i] = _with_attempt(r, attempts[i]) if attempts[i] is not None else r
     return out
 
 
 def _solve_open(instances: Sequence[Instance], settings: Settings, progress, shape, hints, warm: WarmStart,
-                reserve: float | None, search_limit: float | None) -> list[SolveResult]:
-    """The search, the improvement pass and the bound of the instances no proof closed."""
+                reserve: float | None, search_limit: float | None, hint_names: Sequence[str] | None = None) -> list[SolveResult]:
+    """The search, the improvement pass and the bound of the instances no proof closed; `hint_names`:
+    where each hint came from ("hint": the caller, "cp-sat": a proof attempt's schedule)."""
     # Under a time limit the bound's dual step compiles beside the search, so that its share of
     # the limit buys steps (on 21-120 the compile alone took 1.4 s of a 3 s share). Not beside
     # the greedy warm start: its tracing holds the interpreter that greedy's Python loop needs
@@ -96,13 +106,14 @@ def _solve_open(instances: Sequence[Instance], settings: Settings, progress, sha
                                        devices=resolve_devices(settings.devices))
                  if reserve is not None and settings.gap_limit is None else None)
     if settings.gap_limit is None:
-        results = _search(instances, settings, search_limit, progress, warm, shape=shape, hints=hints)
+        results = _search(instances, settings, search_limit, progress, warm, shape=shape, hints=hints, hint_names=hint_names)
         prepared = compiling() if compiling is not None else None
         return _with_bounds(results, settings, reserve, prepared) if settings.bound_iterations > 0 else results
     starts = warm.windows if settings.warm_start == "greedy" else [[[] for _ in inst.orbits] for inst in instances]
     early = _bounds(instances, starts, [expected_value(inst, w) for inst, w in zip(instances, starts)], settings, reserve)
     targets = [(1.0 - settings.gap_limit / 100.0) * b.bound for b in early]
-    return _attach_bounds(_search(instances, settings, search_limit, progress, warm, targets, shape, hints), early, settings)
+    return _attach_bounds(_search(instances, settings, search_limit, progress, warm, targets, shape, hints, hint_names), early,
+                          settings)
 
 
 @dataclass
@@ -124,11 +135,8 @@ def _warm_start(instances: Sequence[Instance], settings: Settings, limit: float 
     return WarmStart(windows, complete, time.perf_counter() - t0)
 
 
-def _prove(instances: Sequence[Instance], settings: Settings, warm: WarmStart, hints, seconds: float | None) -> list:
-    """Per instance its Proof (bound/proof.py) or None, each hinted with the better of greedy's
-    schedule and the caller's hint; `seconds`: the proofs' share of the time limit."""
-    if settings.proof_sets == 0:
-        return [None] * len(instances)
+def _proof_hints(instances: Sequence[Instance], warm: WarmStart, hints) -> list:
+    """Per instance the better of greedy's schedule and the caller's hint (None without either)."""
     starts = []
     for i, inst in enumerate(instances):
         best = warm.windows[i]
@@ -136,7 +144,29 @@ def _prove(instances: Sequence[Instance], settings: Settings, warm: WarmStart, h
         if hint is not None and (best is None or plan_value(inst, realize(inst, hint)) > plan_value(inst, realize(inst, best))):
             best = hint
         starts.append(best)
+    return starts
+
+
+def _prove(instances: Sequence[Instance], settings: Settings, starts, seconds: float | None) -> list:
+    """Per instance CP-SAT's Attempt (bound/proof.py), or None where it was not tried, each hinted
+    with `starts`; `seconds`: the proofs' share of the time limit."""
+    if settings.proof_sets == 0:
+        return [None] * len(instances)
     return prove_all(instances, starts, settings.proof_sets, seconds, settings.proof_effort, settings.seed)
+
+
+def _better(inst: Instance, attempt, start) -> bool:
+    """Whether an unproven attempt found a schedule above `start` (its hint)."""
+    if attempt is None or attempt.windows is None:
+        return False
+    return start is None or attempt.value > plan_value(inst, realize(inst, start)) + 1e-9 * max(1.0, attempt.value)
+
+
+def _with_attempt(r: SolveResult, attempt) -> SolveResult:
+    """An open instance's result with its proof attempt in the solver block (`proof`, `times.proof_seconds`)."""
+    info = r.info.replace(details={**r.info.details, "proof": attempt.block()},
+                          times={**r.info.times, "proof_seconds": attempt.seconds})
+    return dataclasses.replace(r, document={**r.document, "solver": info.as_dict()}, info=info)
 
 
 def _proven(inst: Instance, proof, settings: Settings, warm: WarmStart, i: int) -> SolveResult:
@@ -162,9 +192,10 @@ def _proven(inst: Instance, proof, settings: Settings, warm: WarmStart, i: int) 
 
 def _search(instances: Sequence[Instance], settings: Settings, limit: float | None, progress, warm_start: WarmStart,
             targets: Sequence[float] | None = None, shape: tuple[int, int, int] | None = None,
-            hints: Sequence[list | None] | None = None) -> list[SolveResult]:
+            hints: Sequence[list | None] | None = None, hint_names: Sequence[str] | None = None) -> list[SolveResult]:
     """The stages of the module doc under `limit` seconds (the warm start's included); the
-    improvement pass stops once every instance reaches its `targets` value."""
+    improvement pass stops once every instance reaches its `targets` value. A hint better than
+    the search's and greedy's schedules is the pass's start, named `hint_names[i]` ("hint")."""
     devices = resolve_devices(settings.devices)
     solver = Solver(settings.search_config(), seed=settings.seed, devices=devices, shape=shape)
     warm = settings.warm_start == "greedy"
@@ -191,7 +222,7 @@ def _search(instances: Sequence[Instance], settings: Settings, limit: float | No
             origins.append(r.winner)
         hint = hints[len(starts) - 1] if hints is not None else None
         if hint is not None and improve and plan_value(inst, realize(inst, hint)) > max(r.report.value, g_value or -1.0):
-            starts[-1], origins[-1] = [list(seq) for seq in hint], "hint"
+            starts[-1], origins[-1] = [list(seq) for seq in hint], "hint" if hint_names is None else hint_names[len(starts) - 1]
 
     improved = None
     if improve:

@@ -137,10 +137,11 @@ class Settings:
         "price iterations of the Lagrangian upper bound written with every schedule (its gap 1 - value / bound); "
         "0: no bound. With --time-limit the bound gets 10 %% of it and runs on while that lasts (up to 10 times "
         "these steps), and an agile batch's knapsack warm-up (up to 200 steps) comes on top")))
-    proof_sets: int = _setting(20_000, Rule(int, minimum=0, help=(
+    proof_sets: int = _setting(150_000, Rule(int, minimum=0, help=(
         "prove small instances first: where every orbit's window sets number at most this many in all, CP-SAT "
         "solves the instance exactly after the warm start; a proven optimum is the schedule and its bound, and "
-        "the search is skipped (0: never). With --time-limit the proofs get 10 %% of it")))
+        "the search is skipped (0: never). With --time-limit the proofs get at most 30 %% of it, what they leave "
+        "going to the search")))
     proof_effort: float = _setting(2.0, Rule(float, positive=True, help=(
         "CP-SAT's deterministic seconds per proof without --time-limit (reproducible on any machine)")))
     improve_simulations: int = _setting(1, Rule(int, minimum=1, help="simulations of each one-orbit search in the ascent (its tree capacity)"))

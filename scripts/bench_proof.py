@@ -3,7 +3,7 @@ window sets its orbits enumerate, the enumeration's and CP-SAT's seconds (1 work
 greedy's schedule, `--seconds` wall-clock each) and the status, against data/optima.json; one JSON
 row per file, a summary line per set.
 
-    .venv/bin/python scripts/bench_proof.py --sets 9-10 9-20 9-30 --seconds 10 --out results/proof.jsonl
+    .venv/bin/python scripts/bench_proof.py --sets 9-10 9-20 9-30 9-40 --seconds 30 --out results/proof.jsonl
 """
 
 from __future__ import annotations
@@ -17,15 +17,16 @@ from jaxsat.baselines.exact import solve_exact
 from jaxsat.baselines.greedy import greedy_windows
 from jaxsat.bound.proof import MAX_TASK_WINDOWS, window_sets
 from jaxsat.instance import load_instance
+from jaxsat.settings import Settings
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sets", nargs="*", default=["9-10", "9-20", "9-30"], help="folders of data/sets")
+    ap.add_argument("--sets", nargs="*", default=["9-10", "9-20", "9-30", "9-40"], help="folders of data/sets")
     ap.add_argument("--seconds", type=float, default=10.0, help="CP-SAT's wall-clock limit per file")
-    ap.add_argument("--max-sets", type=int, default=20_000, help="the most window sets (solve's --proof-sets)")
+    ap.add_argument("--max-sets", type=int, default=Settings().proof_sets, help="the most window sets (solve's --proof-sets)")
     ap.add_argument("--out", type=Path, help="JSON rows (default: printed only)")
     args = ap.parse_args()
     optima = json.loads((ROOT / "data" / "optima.json").read_text())["optima"]

@@ -134,8 +134,28 @@ def test_solve_command_writes_proven_schedules_the_same_twice(tmp_path):
         bound = doc["solver"]["bound"]
         assert float(rows[inst.name]["bound"]) == pytest.approx(bound["value"], abs=1e-6)
         assert float(rows[inst.name]["gap"]) == pytest.approx(1 - doc["expected_value"] / bound["value"], abs=2e-6)
-        assert doc["solver"]["config"]["proof_sets"] == 20_000
+        assert doc["solver"]["config"]["proof_sets"] == Settings().proof_sets
     for a, b in zip(docs[0].values(), docs[1].values()):
         for d in (a, b):
             d["solver"].pop("times")
         assert a == b
+
+
+def test_an_unproven_attempt_better_than_greedy_is_where_the_search_starts(monkeypatch):
+    """An attempt that ends without a proof but with a schedule above greedy's hands it to the
+    search: the improvement pass starts there ("cp-sat"), the result is never below it, and the
+    solver block records the attempt (status FEASIBLE, no bound)."""
+    import jaxsat.pipeline as pipeline
+
+    inst = load_instance(DATA / "sets" / "9-10" / "9-10_s0_06.json")
+    greedy = greedy_windows(inst)
+    best = prove(inst, greedy, 20_000)
+    assert best is not None and best.value > checked_document(inst, realize(inst, greedy), {"name": "greedy"})[1].value + 1e-6
+    unproven = dataclasses.replace(best, status="FEASIBLE", bound=float("nan"))
+    monkeypatch.setattr(pipeline, "prove_all", lambda instances, *args: [unproven])
+    r = solve_instances([inst], FAST)[0]
+    solver = r.document["solver"]
+    assert r.winner != "proof" and solver["improve"]["start"] == "cp-sat"
+    assert r.report.value >= best.value - 1e-12 and check_schedule(inst, r.document).feasible
+    assert solver["proof"]["status"] == "FEASIBLE" and "bound" not in solver["proof"]
+    assert solver["bound"]["method"] == "lagrange" and solver["times"]["proof_seconds"] == best.seconds

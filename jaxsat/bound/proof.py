@@ -2,14 +2,16 @@
 
 Where every orbit of an instance enumerates few window sets (the exact sets model of
 baselines/exact.py: one set per orbit, each task's value exact over the subsets of its orbits),
-CP-SAT proves the optimum of the 9-10 and 9-20 files in 0.02-0.5 s, and of 9 of the 10 9-30
-files in 1.0-4.3 s, the enumeration included (1 worker, greedy's hint; scripts/bench_proof.py). On those sparse instances the Lagrangian bound stays 1.3-1.7 % above the
-optimum (its duality gap: docs/RESULTS.md), so a proof is the only way to a tight bound there,
-and it ends the instance's solve: the pipeline skips the search and the bound for it.
+CP-SAT proves the optimum of every 9-10, 9-20 and 9-30 file in 0.02-3.4 s and of the 9-40 files
+in 2-21 s (1 worker, greedy's hint; scripts/bench_proof.py). On those sparse instances the
+Lagrangian bound stays 0.5-1.7 % above the optimum (its duality gap: docs/RESULTS.md), so a proof
+is the only way to a tight bound there, and it ends the instance's solve: the pipeline skips the
+search and the bound for it.
 
 A proof is a certified OPTIMAL of the float64 problem (exact.py `_certify`: exact model, no
 repair, the checker's value within 1e-6 of the largest profit of the solver's bound); anything
-else (the effort ran out, the sets did not fit) is no proof, and the instance is solved as before.
+else (the effort ran out, the sets did not fit) is no proof, and the instance is solved as before,
+from CP-SAT's best schedule where that is better than its hint (an `Attempt` with status FEASIBLE).
 
 Effort: the enumeration is capped by its work (WORK_PER_SET); with a time limit each instance's
 enumeration and solve also get a deadline; without one CP-SAT gets `effort` deterministic
@@ -27,33 +29,42 @@ import numpy as np
 from ..baselines.exact import orbit_window_sets, solve_exact
 from ..instance import Instance
 
-# The enumeration may do this much work (states visited x the orbit's windows: about 0.85 s per
-# million on 9-30) per window set allowed, over all orbits: 20,000 sets allow ~1 s, and a dense
-# instance is turned down within that. The 9-20 files took 23-64 thousand, the 9-30 files
-# 0.36-1.6 million.
-WORK_PER_SET = 50
+# The enumeration may do this much work (states kept x the orbit's windows: 0.1-0.2 s per million
+# on 9-30, 0.06-0.1 s on 9-40) per window set allowed, over all orbits: the default 150,000 sets
+# allow 15 million, ~1.5 s, and a dense instance is turned down within that (9-50, 9-60:
+# 0.5-0.9 s). The 9-20 files took 19-64 thousand, the 9-30 files 0.21-1.6 million, the 9-40 files
+# 3-23 million (with no cap on the sets).
+WORK_PER_SET = 100
 # With a time limit, the enumerations of all instances together get at most this share of the
 # proofs' seconds, so an instance too dense to prove costs little of its search's time.
-ENUMERATION_SHARE = 0.1
+ENUMERATION_SHARE = 0.05
 # A task with more windows than this has no exact objective in the model (exact.py
 # `max_subset_orbits`: one boolean per subset of them): such an instance cannot be proven, and is not tried.
 MAX_TASK_WINDOWS = 10
 
 
 @dataclass(frozen=True)
-class Proof:
-    windows: list[list[int]]  # per orbit, the proven optimum's window sequence
-    value: float  # its checker value
-    bound: float  # CP-SAT's bound on the float objective (>= value, within its tolerance)
+class Attempt:
+    """What CP-SAT left of one instance: a proof of its optimum, or its best schedule without one."""
+
+    status: str  # OPTIMAL (certified: a proof), FEASIBLE (a schedule, no proof) or UNKNOWN (neither)
+    windows: list[list[int]] | None  # per orbit, the best schedule's window sequence (None: none found)
+    value: float  # its checker value (0.0 without one)
+    bound: float  # a proof's: CP-SAT's bound on the float objective (>= value, within its tolerance); else NaN
     seconds: float  # enumeration and solve
     window_sets: int  # sets in the model (all orbits)
-    details: dict  # the solver block's fields of the proof (status, model, scales, ...)
+    details: dict  # the solver block's fields of CP-SAT's result (status, model, scales, ...)
+
+    @property
+    def proven(self) -> bool:
+        return self.status == "OPTIMAL"
 
     def block(self) -> dict:
-        """The `proof` entry of a schedule's solver block."""
-        return {"method": "cp-sat", "model": "sets", "status": "OPTIMAL", "value": self.value, "bound": self.bound,
-                "window_sets": self.window_sets,
-                "solver_seed": self.details.get("solver_seed"), "deterministic_time": self.details.get("deterministic_time")}
+        """The `proof` entry of a schedule's solver block (its seconds go to `times.proof_seconds`)."""
+        block = {"method": "cp-sat", "model": "sets", "status": self.status, "value": self.value, "window_sets": self.window_sets,
+                 "solver_seed": self.details.get("solver_seed"),
+                 "deterministic_time": self.details.get("deterministic_time")}
+        return {**block, "bound": self.bound} if self.proven else block
 
 
 def window_sets(inst: Instance, max_sets: int, deadline: float | None = None) -> list[list[tuple[int, ...]]] | None:
@@ -80,28 +91,31 @@ def window_sets(inst: Instance, max_sets: int, deadline: float | None = None) ->
 
 
 def prove(inst: Instance, hint: list[list[int]] | None, max_sets: int, seconds: float | None = None,
-          effort: float = 2.0, seed: int = 0) -> Proof | None:
-    """The proven optimum of `inst`, or None. `hint`: a feasible schedule CP-SAT tries first.
+          effort: float = 2.0, seed: int = 0) -> Attempt | None:
+    """The proof of `inst`'s optimum (an Attempt with status OPTIMAL), or None. `hint`: a feasible schedule CP-SAT tries first.
     `seconds`: a wall-clock limit on the whole attempt; without it, `effort` deterministic seconds
     of CP-SAT (reproducible)."""
-    return prove_all([inst], [hint], max_sets, seconds, effort, seed)[0]
+    attempt = prove_all([inst], [hint], max_sets, seconds, effort, seed)[0]
+    return attempt if attempt is not None and attempt.proven else None
 
 
 def prove_all(instances: Sequence[Instance], hints: Sequence[list[list[int]] | None], max_sets: int,
-              seconds: float | None = None, effort: float = 2.0, seed: int = 0) -> list[Proof | None]:
-    """`prove` for each instance. With `seconds` for them all: first every enumeration, each with
-    its share of ENUMERATION_SHARE of them; then CP-SAT on the instances that fit, fewest window
+              seconds: float | None = None, effort: float = 2.0, seed: int = 0) -> list[Attempt | None]:
+    """Per instance CP-SAT's Attempt, or None where it was not tried (its sets did not fit, or no
+    time was left). With `seconds` for them all: first every enumeration, each with
+    its share of what is left of ENUMERATION_SHARE of them; then CP-SAT on the instances that fit, fewest window
     sets first (the likeliest quick proofs), each given what is left divided by the attempts
     left, so a quick proof leaves its time to the next."""
     t0 = time.perf_counter()
     sets, spent = [], []
-    for inst in instances:
+    for n, inst in enumerate(instances):
         e0 = time.perf_counter()
-        deadline = None if seconds is None else e0 + ENUMERATION_SHARE * seconds / len(instances)
+        # each enumeration gets what the earlier ones left of the share, over the instances left
+        deadline = None if seconds is None else e0 + (ENUMERATION_SHARE * seconds - (e0 - t0)) / (len(instances) - n)
         sets.append(window_sets(inst, max_sets, deadline))
         spent.append(time.perf_counter() - e0)
     todo = sorted((i for i, s in enumerate(sets) if s is not None), key=lambda i: sum(len(s) for s in sets[i]))
-    out: list[Proof | None] = [None] * len(instances)
+    out: list[Attempt | None] = [None] * len(instances)
     for n, i in enumerate(todo):
         limit = effort if seconds is None else (seconds - (time.perf_counter() - t0)) / (len(todo) - n)
         if limit > 0:
@@ -109,12 +123,13 @@ def prove_all(instances: Sequence[Instance], hints: Sequence[list[list[int]] | N
     return out
 
 
-def _solve(inst: Instance, hint, sets, limit: float, deterministic: bool, seed: int, enumeration: float) -> Proof | None:
+def _solve(inst: Instance, hint, sets, limit: float, deterministic: bool, seed: int, enumeration: float) -> Attempt:
     t0 = time.perf_counter()
     r = solve_exact(inst, time_limit=limit, seed=seed, workers=1, deterministic=deterministic, model_kind="sets",
                     max_subset_orbits=MAX_TASK_WINDOWS, hint=hint, window_sets=sets)
-    if r.status != "OPTIMAL":
-        return None
-    windows = [[o["window"] for o in seq] for seq in r.document["orbits"]]
     seconds = enumeration + time.perf_counter() - t0
-    return Proof(windows, r.value, max(r.value, r.bound), seconds, sum(len(s) for s in sets), r.document["solver"])
+    found = r.status in ("OPTIMAL", "FEASIBLE")
+    windows = [[o["window"] for o in seq] for seq in r.document["orbits"]] if found else None
+    return Attempt(r.status if found else "UNKNOWN", windows, r.value if found else 0.0,
+                   max(r.value, r.bound) if r.status == "OPTIMAL" else float("nan"), seconds, sum(len(s) for s in sets),
+                   r.document["solver"])

@@ -44,7 +44,8 @@ def bound_rows(instances: Sequence[Instance], folder: Path | None = None, iterat
     first proven (CP-SAT, `proof_effort` deterministic seconds each, hinted with the schedule);
     a proven optimum is their bound, and the Lagrangian bound runs for the others only."""
     refs = reference_schedules(instances, folder)
-    proofs = prove_all(instances, [s for _, s, _ in refs], proof_sets, effort=proof_effort) if proof_sets else [None] * len(instances)
+    attempts = prove_all(instances, [s for _, s, _ in refs], proof_sets, effort=proof_effort) if proof_sets else [None] * len(instances)
+    proofs = [a if a is not None and a.proven else None for a in attempts]
     left = [i for i, p in enumerate(proofs) if p is None]
     found = lagrangian_bounds([instances[i] for i in left], [refs[i][0] for i in left], iterations,
                               starts=[refs[i][1] for i in left], grid_step=grid_step, labels=labels, devices=devices) if left else []

@@ -13,9 +13,8 @@ import json
 import time
 from pathlib import Path
 
-from jaxsat.baselines.exact import solve_exact
+from jaxsat.baselines.exact import MAX_TASK_WINDOWS, instance_window_sets, solve_exact
 from jaxsat.baselines.greedy import greedy_windows
-from jaxsat.bound.proof import MAX_TASK_WINDOWS, window_sets
 from jaxsat.instance import load_instance
 from jaxsat.settings import Settings
 
@@ -36,7 +35,7 @@ def main() -> None:
         for path in sorted((ROOT / "data" / "sets" / name).glob("*.json")):
             inst = load_instance(path)
             t0 = time.perf_counter()
-            sets = window_sets(inst, args.max_sets)
+            sets = instance_window_sets(inst, args.max_sets)
             enumeration = time.perf_counter() - t0
             row = {"set": name, "instance": inst.name, "window_sets": None, "enumeration_s": enumeration, "status": "too many sets"}
             if sets is not None:

@@ -87,9 +87,17 @@ def test_auto_picks_the_flow_model_and_deterministic_skips_it():
     inst = generate_instance("9-20", 0, 0)
     r = solve_exact(inst, time_limit=30.0)
     assert r.model == "flow" and r.status == "OPTIMAL" and r.document["solver"]["mip_solver"].startswith("SCIP")
-    two = solve_exact(inst, time_limit=30.0, workers=2)  # a portfolio of two SCIP processes
-    assert two.status == "OPTIMAL" and two.value == pytest.approx(r.value, abs=1e-9)
-    assert two.document["solver"]["workers"] == 2 and two.document["solver"]["winning_seed"] in (0, 1)
+    two = solve_exact(inst, time_limit=30.0, workers=2)  # SCIP beside CP-SAT on the sets model, the first proof wins
+    solver = two.document["solver"]
+    assert two.status == "OPTIMAL" and two.value == pytest.approx(r.value, abs=1e-9) and check_schedule(inst, two.document).feasible
+    assert solver["workers"] == 2 and sorted(run["model"] for run in solver["portfolio"]) == ["flow", "sets"]
+    assert solver["portfolio"][0]["status"] == "OPTIMAL" and two.model == solver["portfolio"][0]["model"] == solver["model"]
+    if two.model == "sets":  # the portfolio's wall time, CP-SAT's own beside it
+        assert solver["times"]["solve_seconds"] >= solver["times"]["cp_sat_seconds"] > 0
+    scip = solve_exact(inst, time_limit=30.0, workers=2, model_kind="flow")  # asked for flow: two SCIP processes
+    assert scip.status == "OPTIMAL" and scip.value == pytest.approx(r.value, abs=1e-9)
+    assert [run["model"] for run in scip.document["solver"]["portfolio"]] == ["flow", "flow"]
+    assert scip.document["solver"]["winning_seed"] in (0, 1)
     d = solve_exact(inst, time_limit=0.5, deterministic=True)
     assert d.model == "sets" and d.value <= r.value + 1e-9
     with pytest.raises(ValueError, match="deterministic"):

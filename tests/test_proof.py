@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from jaxsat.baselines.exact import MAX_TASK_WINDOWS, instance_window_sets
 from jaxsat.baselines.greedy import greedy_windows
-from jaxsat.bound.proof import MAX_TASK_WINDOWS, prove, prove_all, window_sets
+from jaxsat.bound.proof import prove, prove_all
 from jaxsat.check import check_schedule
 from jaxsat.instance import load_instance
 from jaxsat.pipeline import solve_instances
@@ -44,21 +45,21 @@ def test_a_proof_reaches_the_optimum_the_search_missed():
     optimum = json.loads((DATA / "optima.json").read_text())["optima"][inst.name]["value"]
     p = prove(inst, greedy_windows(inst), 20_000)
     assert p is not None and p.value == pytest.approx(optimum, abs=1e-6)
-    assert p.window_sets == sum(len(s) for s in window_sets(inst, 20_000))
+    assert p.window_sets == sum(len(s) for s in instance_window_sets(inst, 20_000))
 
 
 def test_no_proof_where_the_instance_is_too_dense_or_time_is_short(tiny_instances):
     inst = tiny_instances[0]
-    sets = window_sets(inst, 20_000)
+    sets = instance_window_sets(inst, 20_000)
     total = sum(len(s) for s in sets)
     assert total >= 2
-    assert window_sets(inst, total) is not None and window_sets(inst, total - 1) is None
-    assert window_sets(inst, 0) is None and prove(inst, None, 0) is None
+    assert instance_window_sets(inst, total) is not None and instance_window_sets(inst, total - 1) is None
+    assert instance_window_sets(inst, 0) is None and prove(inst, None, 0) is None
     assert prove(inst, None, 20_000, seconds=1e-9) is None  # the deadline passed before CP-SAT could start
     # a task with more windows than the exact objective enumerates the subsets of
     many = dataclasses.replace(inst, orbits=[inst.orbits[0]] * (MAX_TASK_WINDOWS + 1))
-    assert window_sets(many, 20_000) is None
-    assert window_sets(dataclasses.replace(inst, orbits=[inst.orbits[0]] * MAX_TASK_WINDOWS), 20_000) is not None
+    assert instance_window_sets(many, 20_000) is None
+    assert instance_window_sets(dataclasses.replace(inst, orbits=[inst.orbits[0]] * MAX_TASK_WINDOWS), 20_000) is not None
 
 
 def test_prove_all_shares_its_seconds_and_is_reproducible_without_them(tiny_instances):
@@ -89,7 +90,7 @@ def test_solve_skips_the_search_of_a_proven_instance(tiny_instances):
 def test_open_and_proven_instances_come_back_in_input_order(tiny_instances):
     """With `proof_sets` between two instances' set counts, one is proven and the other searched;
     both come back where they were, checked, and the searched one has its Lagrangian bound."""
-    counts = [sum(len(s) for s in window_sets(inst, 20_000)) for inst in tiny_instances]
+    counts = [sum(len(s) for s in instance_window_sets(inst, 20_000)) for inst in tiny_instances]
     small, large = int(np.argmin(counts)), int(np.argmax(counts))
     assert counts[small] < counts[large]
     order = [tiny_instances[large], tiny_instances[small]]

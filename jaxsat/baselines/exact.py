@@ -59,7 +59,9 @@ reproducible. A solve stopped by a wall-clock limit may stop at a different poin
 inputs give the same schedule (here 60 deterministic units took 180-210 wall seconds on 9-20).
 SCIP is deterministic given its seed (`randomization/randomseedshift`) but has no deterministic
 time limit: "auto" with `deterministic` skips the flow model. With `workers` > 1 the flow model
-runs that many SCIP processes (seeds seed, seed + 1, ...) and takes the first proof: the proven
+runs that many processes and takes the first proof: SCIP with seeds seed, seed + 1, ..., and with
+"auto", where every orbit enumerates (at most PORTFOLIO_SETS window sets in all), CP-SAT on the
+sets model in the last one (on 9-40 each proves files the other does not within 60 s). The proven
 value is reproducible, but among optima of equal value the schedule is whichever run finished
 first. SCIP's limit is `time_limit` less each process' model building; starting the processes
 (about 1.5 s of imports) comes on top.
@@ -67,6 +69,7 @@ first. SCIP's limit is `time_limit` less each process' model building; starting 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -179,7 +182,13 @@ def solve_exact(
     if model_kind == "flow" or (model_kind == "auto" and not deterministic):
         arcs = [flow_arcs(o) for o in inst.orbits]
         if all(a is not None for a in arcs):
-            return _solve_flow(inst, arcs, time_limit, seed, workers, max_subset_orbits, hint, t_build, details or {})
+            # "auto" with 2 or more workers: one of them runs the sets model where the orbits
+            # enumerate (on 9-40, CP-SAT there and SCIP here each prove files the other does not
+            # within 60 s); its enumeration's seconds come out of the limit
+            e0 = time.perf_counter()
+            sets = instance_window_sets(inst, PORTFOLIO_SETS) if model_kind == "auto" and workers > 1 else None
+            return _solve_flow(inst, arcs, max(0.0, time_limit - (time.perf_counter() - e0)), seed, workers, max_subset_orbits, hint,
+                               t_build, details or {}, sets)
         if model_kind == "flow":
             raise ValueError(f"{inst.name}: the flow model needs fixed windows (no slack) in every orbit; use the circuit model")
     if model_kind in ("auto", "sets"):
@@ -408,21 +417,32 @@ def flow_arcs(o) -> list[tuple[int, int]] | None:
     return [(int(a), int(b)) for a, b in zip(*np.nonzero(follows))]
 
 
-def _solve_flow(inst, arcs_of, time_limit, seed, workers, max_subset_orbits, hint, t_build, extra: dict) -> ExactResult:
+def _solve_flow(inst, arcs_of, time_limit, seed, workers, max_subset_orbits, hint, t_build, extra: dict,
+                window_sets=None) -> ExactResult:
     """The flow model (module doc), solved by SCIP through OR-Tools' linear solver wrapper; with
-    `workers` > 1, a portfolio: that many SCIP runs in their own processes (seeds seed, seed + 1,
-    ...), the first to prove the optimum wins; otherwise the best solution found and the lowest
-    bound (every run's bound is valid)."""
+    `workers` > 1, a portfolio: that many runs in their own processes, SCIP with seeds seed,
+    seed + 1, ... and, given `window_sets`, CP-SAT on the sets model in the last one; the first to
+    prove the optimum wins; otherwise the best solution found and the lowest bound (every run's
+    bound is valid)."""
     build_seconds = time.perf_counter() - t_build
     t0 = time.perf_counter()
     args = (inst, arcs_of, time_limit, max_subset_orbits, hint)
-    runs = [_flow_run(*args, seed)] if workers == 1 else _portfolio(args, [seed + r for r in range(workers)], time_limit)
+    jobs = [("flow", seed + r) for r in range(workers - (window_sets is not None))] + [("sets", seed)] * (window_sets is not None)
+    runs = [_flow_run(*args, seed)] if len(jobs) == 1 else _portfolio(args, jobs, time_limit, window_sets, extra)
     seconds = time.perf_counter() - t0
+    portfolio = [{"model": r["model"], "seed": r["seed"], "status": r["status"]} for r in runs] if len(jobs) > 1 else None
     proved = [r for r in runs if r["status"] == "OPTIMAL"]
+    if proved and proved[0]["model"] == "sets":  # certified in its process (_solve_cpsat)
+        won = proved[0]["result"]
+        # its solve seconds are the portfolio's wall time, as a flow winner's are; CP-SAT's own beside them
+        times = {**won.document["solver"]["times"], "solve_seconds": seconds,
+                 "cp_sat_seconds": won.document["solver"]["times"]["solve_seconds"]}
+        block = {**won.document["solver"], "workers": workers, "portfolio": portfolio, "times": times}
+        return dataclasses.replace(won, document={**won.document, "solver": block}, seconds=seconds)
     solved = [r for r in runs if r["windows"] is not None]
     best = proved[0] if proved else max(solved, key=lambda r: r["objective"]) if solved else runs[0]
     status = best["status"]
-    bounds = [r["bound"] for r in solved]
+    bounds = [r["bound"] for r in solved if np.isfinite(r["bound"])]
     bound = best["bound"] if proved else min(bounds) if bounds else float("nan")
     windows = best["windows"] if best["windows"] is not None else [[] for _ in inst.orbits]
     relaxed = best["relaxed"]
@@ -442,6 +462,8 @@ def _solve_flow(inst, arcs_of, time_limit, seed, workers, max_subset_orbits, hin
         "time_limit": time_limit,
         "deterministic_time": False,
         "workers": workers,  # SCIP runs one thread per run: `workers` runs side by side
+        "portfolio": portfolio,  # each run's model, seed and status (None: one run)
+        "winning_model": best["model"],
         "winning_seed": best["seed"],
         "mip_solver": best["version"],
         "relative_gap_limit": 0.0,
@@ -450,20 +472,22 @@ def _solve_flow(inst, arcs_of, time_limit, seed, workers, max_subset_orbits, hin
     return _result(inst, plan, "scip", status, bound, seconds, build_seconds, seed, relaxed, "flow", details)
 
 
-def _portfolio(args: tuple, seeds: list[int], time_limit: float) -> list[dict]:
-    """`_flow_run(*args, seed)` for every seed, each in a spawned process (SCIP is one thread, and
-    a fork would copy a started JAX runtime); returns as soon as one proves the optimum (the
-    others are stopped), else when all are done. A run lost without an answer counts as UNKNOWN."""
+def _portfolio(args: tuple, jobs: list[tuple[str, int]], time_limit: float, window_sets=None, extra=None) -> list[dict]:
+    """Every (model, seed) of `jobs` in a spawned process (SCIP and this CP-SAT run are one thread
+    each, and a fork would copy a started JAX runtime): `_flow_run(*args, seed)` for "flow",
+    `_sets_run` for "sets"; returns as soon as one proves the optimum (the others are stopped),
+    else when all are done. A run lost without an answer counts as UNKNOWN."""
     import multiprocessing as mp
     import queue
 
     ctx = mp.get_context("spawn")
     answers = ctx.Queue()
-    procs = [ctx.Process(target=_flow_process, args=(answers, args, seed), daemon=True) for seed in seeds]
+    procs = [ctx.Process(target=_portfolio_process, args=(answers, n, model, args, seed, window_sets, extra), daemon=True)
+             for n, (model, seed) in enumerate(jobs)]
     for p in procs:
         p.start()
     runs: list[dict] = []
-    deadline = time.perf_counter() + time_limit + 60.0  # start-up and model building on top of SCIP's limit
+    deadline = time.perf_counter() + time_limit + 60.0  # start-up and model building on top of the solvers' limit
     try:
         while len(runs) < len(procs) and not any(r["status"] == "OPTIMAL" for r in runs):
             try:
@@ -476,14 +500,26 @@ def _portfolio(args: tuple, seeds: list[int], time_limit: float) -> list[dict]:
             if p.is_alive():
                 p.terminate()
             p.join()
-    lost = [s for s in seeds if s not in {r["seed"] for r in runs}]
-    runs += [{"seed": s, "status": "UNKNOWN", "windows": None, "bound": float("nan"), "objective": None, "relaxed": [],
-              "version": ""} for s in lost]
-    return sorted(runs, key=lambda r: (r["status"] != "OPTIMAL", seeds.index(r["seed"])))
+    lost = [n for n in range(len(jobs)) if n not in {r["job"] for r in runs}]
+    runs += [{"job": n, "model": jobs[n][0], "seed": jobs[n][1], "status": "UNKNOWN", "windows": None, "bound": float("nan"),
+              "objective": None, "relaxed": [], "version": ""} for n in lost]
+    return sorted(runs, key=lambda r: (r["status"] != "OPTIMAL", r["job"]))
 
 
-def _flow_process(answers, args: tuple, seed: int) -> None:
-    answers.put(_flow_run(*args, seed))
+def _portfolio_process(answers, n: int, model: str, args: tuple, seed: int, window_sets, extra) -> None:
+    run = _flow_run(*args, seed) if model == "flow" else _sets_run(args, seed, window_sets, extra)
+    answers.put({**run, "job": n})
+
+
+def _sets_run(args: tuple, seed: int, window_sets, extra) -> dict:
+    """The sets model on one CP-SAT worker, as a portfolio run (`result`: its checked ExactResult,
+    status certified)."""
+    inst, _, time_limit, max_subset_orbits, hint = args
+    r = _solve_cpsat(inst, window_sets, time_limit, seed, 1, False, max_subset_orbits, hint, time.perf_counter(), extra or {})
+    solved = r.status in ("OPTIMAL", "FEASIBLE")
+    return {"model": "sets", "seed": seed, "status": r.status, "result": r, "relaxed": r.relaxed_tasks,
+            "windows": [[o["window"] for o in seq] for seq in r.document["orbits"]] if solved else None,
+            "bound": r.bound, "objective": r.value if solved else None, "version": f"CP-SAT {_ortools_version()}"}
 
 
 def _flow_run(inst, arcs_of, time_limit, max_subset_orbits, hint, seed) -> dict:
@@ -564,7 +600,7 @@ def _flow_run(inst, arcs_of, time_limit, max_subset_orbits, hint, seed) -> dict:
     params.SetDoubleParam(pywraplp.MPSolverParameters.RELATIVE_MIP_GAP, 0.0)  # the wrapper's default is 1e-4
     code = solver.Solve(params)
     solved = code in (pywraplp.Solver.OPTIMAL, pywraplp.Solver.FEASIBLE)
-    return {"seed": seed, "status": _MIP_STATUS.get(code, "UNKNOWN"), "windows": [_flow_order(path) for path in paths] if solved else None,
+    return {"model": "flow", "seed": seed, "status": _MIP_STATUS.get(code, "UNKNOWN"), "windows": [_flow_order(path) for path in paths] if solved else None,
             "bound": unit * float(solver.Objective().BestBound()) if solved else float("nan"),
             "objective": unit * float(solver.Objective().Value()) if solved else None, "relaxed": relaxed,
             "version": solver.SolverVersion()}
@@ -589,6 +625,45 @@ def _ortools_version() -> str:
     import ortools
 
     return ortools.__version__
+
+
+# The enumeration may do this much work (states kept x the orbit's windows: 0.1-0.2 s per million
+# on 9-30, 0.06-0.1 s on 9-40) per window set allowed, over all orbits: the default 150,000 sets
+# allow 15 million, ~1.5 s, and a dense instance is turned down within that (9-50, 9-60:
+# 0.5-0.9 s). The 9-20 files took 19-64 thousand, the 9-30 files 0.21-1.6 million, the 9-40 files
+# 3-23 million (with no cap on the sets).
+WORK_PER_SET = 100
+# A task with more windows than this has no exact objective in the model (`max_subset_orbits`:
+# one boolean per subset of them): such an instance cannot be proven, and is not tried.
+MAX_TASK_WINDOWS = 10
+
+
+def instance_window_sets(inst: Instance, max_sets: int, deadline: float | None = None) -> list[list[tuple[int, ...]]] | None:
+    """Every orbit's `orbit_window_sets`, or None where the instance is not for the sets model:
+    more than `max_sets` sets in all, more than WORK_PER_SET x `max_sets` steps of enumeration,
+    past `deadline`, or a task with more than MAX_TASK_WINDOWS windows. Orbits with the most
+    windows go first, so a dense instance is turned down at its densest orbit (the proofs of
+    bound/proof.py and the flow model's portfolio use it)."""
+    if max_sets <= 0:
+        return None
+    tasks = np.concatenate([o.task for o in inst.orbits] + [np.zeros(0, np.int64)])
+    if tasks.size and np.bincount(tasks).max() > MAX_TASK_WINDOWS:
+        return None
+    found: list = [None] * len(inst.orbits)
+    total, work = 0, WORK_PER_SET * max_sets
+    for k in sorted(range(len(inst.orbits)), key=lambda k: -inst.orbits[k].num_windows):
+        o, stats = inst.orbits[k], {}
+        sets = orbit_window_sets(o, max_sets - total, work // max(1, o.num_windows), deadline, stats)
+        if sets is None:
+            return None
+        found[k] = sets
+        total += len(sets)
+        work -= stats["states"] * max(1, o.num_windows)
+    return found
+
+
+# The most window sets the flow model's portfolio gives its CP-SAT run (solve's --proof-sets default).
+PORTFOLIO_SETS = 150_000
 
 
 def orbit_window_sets(o, max_sets: int, max_states: int | None = None, deadline: float | None = None,

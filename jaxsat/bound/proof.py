@@ -13,7 +13,7 @@ repair, the checker's value within 1e-6 of the largest profit of the solver's bo
 else (the effort ran out, the sets did not fit) is no proof, and the instance is solved as before,
 from CP-SAT's best schedule where that is better than its hint (an `Attempt` with status FEASIBLE).
 
-Effort: the enumeration is capped by its work (WORK_PER_SET); with a time limit each instance's
+Effort: the enumeration is capped by its work (exact.py WORK_PER_SET); with a time limit each instance's
 enumeration and solve also get a deadline; without one CP-SAT gets `effort` deterministic
 seconds, so the same inputs give the same proofs on any machine.
 """
@@ -24,23 +24,12 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
-from ..baselines.exact import orbit_window_sets, solve_exact
+from ..baselines.exact import MAX_TASK_WINDOWS, instance_window_sets, solve_exact
 from ..instance import Instance
 
-# The enumeration may do this much work (states kept x the orbit's windows: 0.1-0.2 s per million
-# on 9-30, 0.06-0.1 s on 9-40) per window set allowed, over all orbits: the default 150,000 sets
-# allow 15 million, ~1.5 s, and a dense instance is turned down within that (9-50, 9-60:
-# 0.5-0.9 s). The 9-20 files took 19-64 thousand, the 9-30 files 0.21-1.6 million, the 9-40 files
-# 3-23 million (with no cap on the sets).
-WORK_PER_SET = 100
 # With a time limit, the enumerations of all instances together get at most this share of the
 # proofs' seconds, so an instance too dense to prove costs little of its search's time.
 ENUMERATION_SHARE = 0.05
-# A task with more windows than this has no exact objective in the model (exact.py
-# `max_subset_orbits`: one boolean per subset of them): such an instance cannot be proven, and is not tried.
-MAX_TASK_WINDOWS = 10
 
 
 @dataclass(frozen=True)
@@ -67,29 +56,6 @@ class Attempt:
         return {**block, "bound": self.bound} if self.proven else block
 
 
-def window_sets(inst: Instance, max_sets: int, deadline: float | None = None) -> list[list[tuple[int, ...]]] | None:
-    """Every orbit's `orbit_window_sets`, or None where the instance is not for the sets model:
-    more than `max_sets` sets in all, more than WORK_PER_SET x `max_sets` steps of enumeration,
-    past `deadline`, or a task with more than MAX_TASK_WINDOWS windows. Orbits with the most
-    windows go first, so a dense instance is turned down at its densest orbit."""
-    if max_sets <= 0:
-        return None
-    tasks = np.concatenate([o.task for o in inst.orbits] + [np.zeros(0, np.int64)])
-    if tasks.size and np.bincount(tasks).max() > MAX_TASK_WINDOWS:
-        return None
-    found: list = [None] * len(inst.orbits)
-    total, work = 0, WORK_PER_SET * max_sets
-    for k in sorted(range(len(inst.orbits)), key=lambda k: -inst.orbits[k].num_windows):
-        o, stats = inst.orbits[k], {}
-        sets = orbit_window_sets(o, max_sets - total, work // max(1, o.num_windows), deadline, stats)
-        if sets is None:
-            return None
-        found[k] = sets
-        total += len(sets)
-        work -= stats["states"] * max(1, o.num_windows)
-    return found
-
-
 def prove(inst: Instance, hint: list[list[int]] | None, max_sets: int, seconds: float | None = None,
           effort: float = 2.0, seed: int = 0) -> Attempt | None:
     """The proof of `inst`'s optimum (an Attempt with status OPTIMAL), or None. `hint`: a feasible schedule CP-SAT tries first.
@@ -112,7 +78,7 @@ def prove_all(instances: Sequence[Instance], hints: Sequence[list[list[int]] | N
         e0 = time.perf_counter()
         # each enumeration gets what the earlier ones left of the share, over the instances left
         deadline = None if seconds is None else e0 + (ENUMERATION_SHARE * seconds - (e0 - t0)) / (len(instances) - n)
-        sets.append(window_sets(inst, max_sets, deadline))
+        sets.append(instance_window_sets(inst, max_sets, deadline))
         spent.append(time.perf_counter() - e0)
     todo = sorted((i for i, s in enumerate(sets) if s is not None), key=lambda i: sum(len(s) for s in sets[i]))
     out: list[Attempt | None] = [None] * len(instances)

@@ -147,6 +147,11 @@ _SCHEDULE_KEYS = {"format", "instance", "instance_sha256", "expected_value", "no
 _OBSERVATION_KEYS = {"window", "task", "start"}
 
 
+def document_windows(schedule: dict) -> list[list[int]]:
+    """Per orbit, the window indices a `jaxsat.schedule.v1` document observes, in its order."""
+    return [[obs["window"] for obs in seq] for seq in schedule["orbits"]]
+
+
 def load_schedule(path) -> dict:
     """Read a schedule file strictly: JSON without NaN / Infinity or duplicate keys, known fields of
     the right types. A bad file raises InstanceError naming the file and the JSON path (exit 2);

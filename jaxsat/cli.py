@@ -19,6 +19,7 @@ from typing import Any
 
 from . import interrupt
 from .baselines.exact import EXACT_MODELS
+from .check import document_windows
 from .errors import FlagError, InputError, PeerLost
 from .results.folder import RunStatus
 from .settings import POLICIES, RULES, Rule, Settings, flag_name
@@ -477,7 +478,7 @@ def _day_inputs(args) -> tuple[Any, list | None]:
     if args.plan is None:
         return load_instance(args.instance), None
     inst, schedule, _ = feasible(args.instance, args.plan, value=False)
-    return inst, [[o["window"] for o in seq] for seq in schedule["orbits"]]
+    return inst, document_windows(schedule)
 
 
 def cmd_bench(args, status: RunStatus) -> int:
@@ -503,7 +504,7 @@ def cmd_exact(args, status: RunStatus) -> int:
     from .results.files import write_json
 
     inst = load_instance(args.instance)
-    hint = [[o["window"] for o in seq] for seq in feasible(args.instance, args.hint)[1]["orbits"]] if args.hint else None
+    hint = document_windows(feasible(args.instance, args.hint)[1]) if args.hint else None
     lagrangian = start_bound(inst, hint, args.bound_iterations)
     r = _solve_exact(args, inst, hint, {"lagrangian_bound": lagrangian})
     write_json(args.out, r.document)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from .baselines.greedy import greedy_until
 from .bound import compile_in_background, lagrangian_bounds
 from .bound.proof import prove_all
-from .check import expected_value
+from .check import document_windows, expected_value
 from .engine import Solver, SolveResult
 from .improve import orbit_ascent, recreate_pass
 from .instance import Instance
@@ -211,7 +211,7 @@ def _search(instances: Sequence[Instance], settings: Settings, limit: float | No
         searched = solver.solve_timed(instances, left * (settings.search_share if improve else 1.0), progress)
     starts, origins, greedy_values = [], [], []
     for inst, g, r in zip(instances, greedy, searched):
-        tree_windows = [[obs["window"] for obs in seq] for seq in r.document["orbits"]]
+        tree_windows = document_windows(r.document)
         g_value = checked_document(inst, realize(inst, g), {"name": "greedy"})[1].value if warm else None
         greedy_values.append(g_value)
         if warm and g_value > r.report.value:
@@ -278,7 +278,7 @@ def _improve(instances, starts, settings: Settings, devices: int, time_limit: fl
 def _with_bounds(results: list[SolveResult], settings: Settings, time_limit: float | None, prepared=None) -> list[SolveResult]:
     """Each result with the Lagrangian upper bound of its instance, started from the final
     schedules' marginal values and aimed at their values; `time_limit` caps its seconds."""
-    windows = [[[o["window"] for o in seq] for seq in r.document["orbits"]] for r in results]
+    windows = [document_windows(r.document) for r in results]
     bounds = _bounds([r.instance for r in results], windows, [r.report.value for r in results], settings, time_limit, prepared)
     return _attach_bounds(results, bounds, settings)
 

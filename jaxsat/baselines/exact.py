@@ -79,7 +79,7 @@ from functools import partial
 
 import numpy as np
 
-from ..check import expected_value
+from ..check import document_windows, expected_value
 from ..errors import InstanceError
 from ..instance import Instance
 from ..numerics import TIME_TOL, budget_tolerance
@@ -128,6 +128,11 @@ class ExactResult:
     relaxed_tasks: list[int] = field(default_factory=list)
     model: str = "circuit"  # which orbit model was used: "sets" or "circuit"
     not_optimal_because: str | None = None  # why the solver's OPTIMAL is not a proof, where it is not
+
+    @property
+    def windows(self) -> list[list[int]] | None:
+        """Per orbit the schedule's window sequence, or None where the solver found no solution."""
+        return document_windows(self.document) if self.status in ("OPTIMAL", "FEASIBLE") else None
 
     def lines(self, name: str, time_limit: float, lagrangian: dict | None = None) -> list[str]:
         """What `jaxsat exact` prints about the result (`lagrangian`: the bound printed beside)."""
@@ -516,10 +521,8 @@ def _sets_run(args: tuple, seed: int, window_sets, extra) -> dict:
     status certified)."""
     inst, _, time_limit, max_subset_orbits, hint = args
     r = _solve_cpsat(inst, window_sets, time_limit, seed, 1, False, max_subset_orbits, hint, time.perf_counter(), extra or {})
-    solved = r.status in ("OPTIMAL", "FEASIBLE")
-    return {"model": "sets", "seed": seed, "status": r.status, "result": r, "relaxed": r.relaxed_tasks,
-            "windows": [[o["window"] for o in seq] for seq in r.document["orbits"]] if solved else None,
-            "bound": r.bound, "objective": r.value if solved else None, "version": f"CP-SAT {_ortools_version()}"}
+    return {"model": "sets", "seed": seed, "status": r.status, "result": r, "relaxed": r.relaxed_tasks, "windows": r.windows,
+            "bound": r.bound, "objective": r.value if r.windows is not None else None, "version": f"CP-SAT {_ortools_version()}"}
 
 
 def _flow_run(inst, arcs_of, time_limit, max_subset_orbits, hint, seed) -> dict:
@@ -692,10 +695,11 @@ def orbit_window_sets(o, max_sets: int, max_states: int | None = None, deadline:
     latest_start = o.latest_start - o.origin
     latest = latest_start + TIME_TOL
     cap = 5 * max_sets if max_states is None else max_states
+    chunk_rows = max(1, _CHUNK // max(1, w))
     bits = _MaskBits(w)
     first = np.flatnonzero((memory_need <= memory_cap) & (energy_need <= energy_cap) & (start <= latest))
     level = _Level(first[:, None], first, start[first] + dur[first], memory_need[first], energy_need[first],
-                   bits.of(first[:, None]))
+                   bits.toggle(np.zeros((len(first), bits.words), np.uint64), first))
     kept: list[tuple[int, ...]] = [] if len(first) else [()]
     smaller = None  # the previous size's distinct sets: (words [U, K], one order each [U, L - 1])
     states = 0
@@ -716,8 +720,8 @@ def orbit_window_sets(o, max_sets: int, max_states: int | None = None, deadline:
         smaller = sets
         # every state extended by every window at once, in row chunks that bound the matrices' size
         parts = []
-        for lo in range(0, len(level.last), max(1, _CHUNK // max(1, w))):
-            rows = slice(lo, lo + max(1, _CHUNK // max(1, w)))
+        for lo in range(0, len(level.last), chunk_rows):
+            rows = slice(lo, lo + chunk_rows)
             seq, last = level.seq[rows], level.last[rows]
             mem2 = level.memory[rows, None] + memory_need[None, :]
             e2 = level.energy[rows, None] + energy_need[None, :] + o.slew_energy[last]
@@ -747,13 +751,6 @@ class _MaskBits:
         self.word = np.arange(w) // 64
         self.bit = np.left_shift(np.uint64(1), (np.arange(w) % 64).astype(np.uint64))
         self.words = max(1, -(-w // 64))
-
-    def of(self, seqs: np.ndarray) -> np.ndarray:
-        """[N, L] window indices -> [N, K] words."""
-        out = np.zeros((len(seqs), self.words), np.uint64)
-        for col in seqs.T:
-            out[np.arange(len(col)), self.word[col]] ^= self.bit[col]
-        return out
 
     def toggle(self, words: np.ndarray, j: np.ndarray) -> np.ndarray:
         """A copy of `words` with window j[n] flipped in row n: added where absent, removed where held."""

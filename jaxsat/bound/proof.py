@@ -94,8 +94,7 @@ def _solve(inst: Instance, hint, sets, limit: float, deterministic: bool, seed: 
     r = solve_exact(inst, time_limit=limit, seed=seed, workers=1, deterministic=deterministic, model_kind="sets",
                     max_subset_orbits=MAX_TASK_WINDOWS, hint=hint, window_sets=sets)
     seconds = enumeration + time.perf_counter() - t0
-    found = r.status in ("OPTIMAL", "FEASIBLE")
-    windows = [[o["window"] for o in seq] for seq in r.document["orbits"]] if found else None
-    return Attempt(r.status if found else "UNKNOWN", windows, r.value if found else 0.0,
+    found = r.windows is not None
+    return Attempt(r.status if found else "UNKNOWN", r.windows, r.value if found else 0.0,
                    max(r.value, r.bound) if r.status == "OPTIMAL" else float("nan"), seconds, sum(len(s) for s in sets),
                    r.document["solver"])

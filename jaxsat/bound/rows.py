@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..baselines.greedy import greedy_windows, solve_greedy
-from ..check import check_schedule, expected_value, load_schedule
+from ..check import check_schedule, document_windows, expected_value, load_schedule
 from ..errors import InstanceError
 from ..instance import Instance
 from .lagrange import lagrangian_bounds
@@ -24,7 +24,7 @@ def reference_schedules(instances: Sequence[Instance], folder: Path | None) -> l
     for inst in instances:
         if folder is None:
             r = solve_greedy(inst)
-            out.append((r.report.value, [[o["window"] for o in seq] for seq in r.document["orbits"]], "greedy"))
+            out.append((r.report.value, document_windows(r.document), "greedy"))
             continue
         path = folder / f"{inst.name}.schedule.json"
         if not path.is_file():
@@ -33,7 +33,7 @@ def reference_schedules(instances: Sequence[Instance], folder: Path | None) -> l
         report = check_schedule(inst, doc)
         if not report.feasible:
             raise InstanceError(str(path), "$", f"infeasible ({len(report.violations)} violations): {report.violations[0]}")
-        out.append((report.value, [[o["window"] for o in seq] for seq in doc["orbits"]], str(path)))
+        out.append((report.value, document_windows(doc), str(path)))
     return out
 
 

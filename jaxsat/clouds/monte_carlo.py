@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..check import failure_product
+from ..check import document_windows, failure_product
 from ..instance import Instance
 
 DRAW_CHUNK = 1024  # draws per compiled call; fixed so that results never depend on memory
@@ -82,7 +82,7 @@ def simulate(inst: Instance, schedule: dict, draws: int, seed: int) -> Realisati
         raise ValueError(f"draws must be >= 1, got {draws}")
     task, p = scheduled_observations(inst, schedule)
     n = inst.num_tasks
-    seen_probability = 1.0 - failure_product(inst, [[obs["window"] for obs in seq] for seq in schedule["orbits"]])
+    seen_probability = 1.0 - failure_product(inst, document_windows(schedule))
     counts = np.bincount(task, minlength=n).astype(np.int64)
     profits = np.zeros(draws)
     seen_total = np.zeros(n)

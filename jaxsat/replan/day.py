@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..check import document_windows
 from ..errors import FlagError
 from ..instance import Instance
 from ..memory import estimate, physical_memory
@@ -122,7 +123,7 @@ def closed_loop(inst: Instance, settings: Settings, config: DayConfig, plan: lis
 
     t0 = time.perf_counter()
     if plan is None:
-        plan = [[o["window"] for o in seq] for seq in solve_instances([inst], settings)[0].document["orbits"]]
+        plan = document_windows(solve_instances([inst], settings)[0].document)
     static_plan = realize(inst, plan)
     static_value = plan_value(inst, static_plan)
     results = {"static": PolicyResult(_realised(inst, [static_plan.orbits] * days, weather.clear, sizes),

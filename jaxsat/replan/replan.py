@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..check import CheckReport
+from ..check import CheckReport, document_windows
 from ..errors import FlagError
 from ..instance import Instance, instance_to_json
 from ..pipeline import solve_instances
@@ -89,7 +89,7 @@ def solve_in_batches(instances: Sequence[Instance], settings: Settings, shape: t
 
 def merge_result(known: Instance, res: Residual, document: dict) -> Plan:
     """A residual schedule document's windows merged after the fixed part (residual.merge)."""
-    return merge(known, res, [[o["window"] for o in seq] for seq in document["orbits"]])
+    return merge(known, res, document_windows(document))
 
 
 def _merge_previous(day: Day, res: Residual) -> Plan:

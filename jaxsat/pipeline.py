@@ -33,6 +33,7 @@ from .check import document_windows, expected_value
 from .engine import Solver, SolveResult
 from .improve import orbit_ascent, recreate_pass
 from .instance import Instance
+from .parallel.devices import available_cores
 from .parallel.devices import resolve as resolve_devices
 from .schedule import checked_document, plan_value, realize
 from .settings import Settings
@@ -45,7 +46,7 @@ WARM_START_SHARE = 0.3
 BOUND_SHARE = 0.1
 # ... and the proofs of small instances (bound/proof.py) at most this share, before the search:
 # what they leave unused goes to the search. Only instances whose window sets fit `proof_sets`
-# spend it (the dense ones are turned down in the enumeration's 5 % of it); for those a proof is
+# spend it (the dense ones are turned down in the enumeration's 20 % of it); for those a proof is
 # worth more than the search's last 30 %: 9-30 at 10 s per file, 9 of 10 proven with 30 %
 # against 5 with 10 % (the tenth, searched, reached its optimum too).
 PROOF_SHARE = 0.3
@@ -149,10 +150,10 @@ def _proof_hints(instances: Sequence[Instance], warm: WarmStart, hints) -> list:
 
 def _prove(instances: Sequence[Instance], settings: Settings, starts, seconds: float | None) -> list:
     """Per instance CP-SAT's Attempt (bound/proof.py), or None where it was not tried, each hinted
-    with `starts`; `seconds`: the proofs' share of the time limit."""
+    with `starts`; `seconds`: the proofs' share of the time limit. One CP-SAT attempt per core at a time."""
     if settings.proof_sets == 0:
         return [None] * len(instances)
-    return prove_all(instances, starts, settings.proof_sets, seconds, settings.proof_effort, settings.seed)
+    return prove_all(instances, starts, settings.proof_sets, seconds, settings.proof_effort, settings.seed, available_cores())
 
 
 def _better(inst: Instance, attempt, start) -> bool:

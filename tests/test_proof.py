@@ -11,7 +11,7 @@ import pytest
 from jaxsat.baselines.exact import MAX_TASK_WINDOWS, instance_window_sets
 from jaxsat.baselines.greedy import greedy_windows
 from jaxsat.bound.proof import prove, prove_all
-from jaxsat.check import check_schedule
+from jaxsat.check import check_schedule, expected_value
 from jaxsat.instance import load_instance
 from jaxsat.pipeline import solve_instances
 from jaxsat.schedule import checked_document, realize
@@ -70,6 +70,14 @@ def test_prove_all_shares_its_seconds_and_is_reproducible_without_them(tiny_inst
     assert all(p is not None for p in a)
     assert [p.windows for p in a] == [p.windows for p in b]  # deterministic time: the same proofs
     assert prove_all(some, hints, 20_000, seconds=0.0) == [None] * 4
+    # two CP-SAT attempts at a time, in threads: each instance still gets its own proof, the same
+    c = prove_all(some, hints, 20_000, lanes=2)
+    assert [p.windows for p in c] == [p.windows for p in a]
+    assert [p.value for p in c] == [expected_value(inst, p.windows) for inst, p in zip(some, c)]
+    # with a time limit too (wall clock), every instance in its own place
+    d = prove_all(some[::-1], hints[::-1], 20_000, seconds=30.0, lanes=2)
+    assert all(p is not None and p.proven for p in d)
+    assert [p.value for p in d] == pytest.approx([p.value for p in a[::-1]], abs=1e-9)
 
 
 def test_solve_skips_the_search_of_a_proven_instance(tiny_instances):

@@ -20,16 +20,22 @@ seconds, so the same inputs give the same proofs on any machine.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 from ..baselines.exact import MAX_TASK_WINDOWS, instance_window_sets, solve_exact
 from ..instance import Instance
 
 # With a time limit, the enumerations of all instances together get at most this share of the
-# proofs' seconds, so an instance too dense to prove costs little of its search's time.
-ENUMERATION_SHARE = 0.05
+# proofs' seconds, so an instance too dense to prove costs little of its search's time. At 5 %
+# (before the CP-SAT lanes) a 2 s limit per 9-30 file left each enumeration ~0.03 s of its 0.03-0.13 s
+# (1 of 10 files enumerated) and 10 s per 9-40 file 0.15 s of its 0.2-1.2 s (none); at 20 % 10 and
+# 5 of them are tried; the 9-50 / 9-60 files, too dense (0.3-0.9 s each to find out), lose 6 % of
+# their search's time to it, within the search's spread (docs/RESULTS.md).
+ENUMERATION_SHARE = 0.2
 
 
 @dataclass(frozen=True)
@@ -66,26 +72,43 @@ def prove(inst: Instance, hint: list[list[int]] | None, max_sets: int, seconds: 
 
 
 def prove_all(instances: Sequence[Instance], hints: Sequence[list[list[int]] | None], max_sets: int,
-              seconds: float | None = None, effort: float = 2.0, seed: int = 0) -> list[Attempt | None]:
+              seconds: float | None = None, effort: float = 2.0, seed: int = 0, lanes: int = 1) -> list[Attempt | None]:
     """Per instance CP-SAT's Attempt, or None where it was not tried (its sets did not fit, or no
-    time was left). With `seconds` for them all: first every enumeration, each with
-    its share of what is left of ENUMERATION_SHARE of them; then CP-SAT on the instances that fit, fewest window
-    sets first (the likeliest quick proofs), each given what is left divided by the attempts
-    left, so a quick proof leaves its time to the next."""
+    time was left). With `seconds` for them all: first every enumeration, fewest windows first, each
+    with its share of what is left of ENUMERATION_SHARE of them; then CP-SAT on the instances that
+    fit, fewest window sets first (the likeliest quick proofs), on `lanes` threads at once (one
+    CP-SAT worker each), each given its share of the lane time left, so a quick proof leaves its
+    time to the next."""
     t0 = time.perf_counter()
-    sets, spent = [], []
-    for n, inst in enumerate(instances):
+    sets: list = [None] * len(instances)
+    spent = [0.0] * len(instances)
+    # smallest first: what a quick enumeration leaves of its share goes to the larger ones after it
+    for n, i in enumerate(sorted(range(len(instances)), key=lambda i: sum(o.num_windows for o in instances[i].orbits))):
         e0 = time.perf_counter()
-        # each enumeration gets what the earlier ones left of the share, over the instances left
         deadline = None if seconds is None else e0 + (ENUMERATION_SHARE * seconds - (e0 - t0)) / (len(instances) - n)
-        sets.append(instance_window_sets(inst, max_sets, deadline))
-        spent.append(time.perf_counter() - e0)
+        sets[i] = instance_window_sets(instances[i], max_sets, deadline)
+        spent[i] = time.perf_counter() - e0
     todo = sorted((i for i, s in enumerate(sets) if s is not None), key=lambda i: sum(len(s) for s in sets[i]))
     out: list[Attempt | None] = [None] * len(instances)
-    for n, i in enumerate(todo):
-        limit = effort if seconds is None else (seconds - (time.perf_counter() - t0)) / (len(todo) - n)
-        if limit > 0:
-            out[i] = _solve(instances[i], hints[i], sets[i], limit, seconds is None, seed, spent[i])
+    lock, state = threading.Lock(), {"waiting": len(todo), "running": 0}
+
+    def attempt(i: int) -> None:
+        with lock:  # this attempt's share of the lane time left, among those waiting and running
+            state["waiting"] -= 1
+            left = None if seconds is None else seconds - (time.perf_counter() - t0)
+            limit = effort if left is None else min(left, left * lanes / (state["waiting"] + state["running"] + 1))
+            state["running"] += 1
+        try:
+            if limit > 0:
+                out[i] = _solve(instances[i], hints[i], sets[i], limit, seconds is None, seed, spent[i])
+        finally:
+            with lock:
+                state["running"] -= 1
+
+    # CP-SAT releases the interpreter while it solves: two 1-worker solves on two cores take about
+    # half the time of one after the other (9-30), where one solve with 2 workers is slower still
+    with ThreadPoolExecutor(max(1, min(lanes, len(todo)))) as pool:
+        list(pool.map(attempt, todo))
     return out
 
 

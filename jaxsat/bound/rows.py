@@ -11,6 +11,7 @@ from ..baselines.greedy import greedy_windows, solve_greedy
 from ..check import check_schedule, document_windows, expected_value, load_schedule
 from ..errors import InstanceError
 from ..instance import Instance
+from ..parallel.devices import available_cores
 from .lagrange import lagrangian_bounds
 from .proof import prove_all
 
@@ -44,7 +45,7 @@ def bound_rows(instances: Sequence[Instance], folder: Path | None = None, iterat
     first proven (CP-SAT, `proof_effort` deterministic seconds each, hinted with the schedule);
     a proven optimum is their bound, and the Lagrangian bound runs for the others only."""
     refs = reference_schedules(instances, folder)
-    attempts = prove_all(instances, [s for _, s, _ in refs], proof_sets, effort=proof_effort) if proof_sets else [None] * len(instances)
+    attempts = prove_all(instances, [s for _, s, _ in refs], proof_sets, effort=proof_effort, lanes=available_cores()) if proof_sets else [None] * len(instances)
     proofs = [a if a is not None and a.proven else None for a in attempts]
     left = [i for i, p in enumerate(proofs) if p is None]
     found = lagrangian_bounds([instances[i] for i in left], [refs[i][0] for i in left], iterations,

@@ -36,6 +36,9 @@ from ..instance import Instance
 # 5 of them are tried; the 9-50 / 9-60 files, too dense (0.3-0.9 s each to find out), lose 6 % of
 # their search's time to it, within the search's spread (docs/RESULTS.md).
 ENUMERATION_SHARE = 0.2
+# A CP-SAT attempt may take this many times its fair share of the lane time left: the attempts go
+# easiest first, and one that needs a little more than its share is worth more than the last, hardest ones.
+ATTEMPT_HEADROOM = 2.0
 
 
 @dataclass(frozen=True)
@@ -74,42 +77,59 @@ def prove(inst: Instance, hint: list[list[int]] | None, max_sets: int, seconds: 
 def prove_all(instances: Sequence[Instance], hints: Sequence[list[list[int]] | None], max_sets: int,
               seconds: float | None = None, effort: float = 2.0, seed: int = 0, lanes: int = 1) -> list[Attempt | None]:
     """Per instance CP-SAT's Attempt, or None where it was not tried (its sets did not fit, or no
-    time was left). With `seconds` for them all: first every enumeration, fewest windows first, each
-    with its share of what is left of ENUMERATION_SHARE of them; then CP-SAT on the instances that
-    fit, fewest window sets first (the likeliest quick proofs), on `lanes` threads at once (one
-    CP-SAT worker each), each given its share of the lane time left, so a quick proof leaves its
-    time to the next."""
+    time was left). Both stages run on `lanes` threads at once (NumPy and CP-SAT release the
+    interpreter while they work). With `seconds` for them all: first every enumeration, fewest
+    windows first, within ENUMERATION_SHARE of them; then CP-SAT on the instances that fit (one
+    worker each), fewest window sets first (the likeliest quick proofs), within the rest. In either
+    stage a job gets its share of the lane time left among the jobs waiting and running, so a quick
+    one leaves its time to the next."""
     t0 = time.perf_counter()
     sets: list = [None] * len(instances)
     spent = [0.0] * len(instances)
-    # smallest first: what a quick enumeration leaves of its share goes to the larger ones after it
-    for n, i in enumerate(sorted(range(len(instances)), key=lambda i: sum(o.num_windows for o in instances[i].orbits))):
-        e0 = time.perf_counter()
-        deadline = None if seconds is None else e0 + (ENUMERATION_SHARE * seconds - (e0 - t0)) / (len(instances) - n)
-        sets[i] = instance_window_sets(instances[i], max_sets, deadline)
-        spent[i] = time.perf_counter() - e0
-    todo = sorted((i for i, s in enumerate(sets) if s is not None), key=lambda i: sum(len(s) for s in sets[i]))
-    out: list[Attempt | None] = [None] * len(instances)
-    lock, state = threading.Lock(), {"waiting": len(todo), "running": 0}
 
-    def attempt(i: int) -> None:
-        with lock:  # this attempt's share of the lane time left, among those waiting and running
+    def enumerate_sets(i: int, limit: float | None) -> None:
+        e0 = time.perf_counter()
+        sets[i] = instance_window_sets(instances[i], max_sets, None if limit is None else e0 + limit)
+        spent[i] = time.perf_counter() - e0
+
+    by_windows = sorted(range(len(instances)), key=lambda i: sum(o.num_windows for o in instances[i].orbits))
+    _on_lanes(by_windows, lanes, None if seconds is None else ENUMERATION_SHARE * seconds, enumerate_sets)
+    out: list[Attempt | None] = [None] * len(instances)
+
+    def attempt(i: int, limit: float | None) -> None:
+        out[i] = _solve(instances[i], hints[i], sets[i], effort if limit is None else limit, seconds is None, seed, spent[i])
+
+    todo = sorted((i for i, s in enumerate(sets) if s is not None), key=lambda i: sum(len(s) for s in sets[i]))
+    _on_lanes(todo, lanes, None if seconds is None else seconds - (time.perf_counter() - t0), attempt, ATTEMPT_HEADROOM)
+    return out
+
+
+def _on_lanes(order: Sequence[int], lanes: int, seconds: float | None, job, headroom: float = 1.0) -> None:
+    """Run `job(i, limit)` for every i of `order`, in that order, on `lanes` threads. With `seconds`
+    for them all, `limit` is `headroom` x the job's share of the lane time left (wall seconds left x
+    lanes over the jobs waiting and running), at most the seconds left; a job that finds the time
+    gone is skipped. Without, `limit` is None."""
+    t0 = time.perf_counter()
+    lock, state = threading.Lock(), {"waiting": len(order), "running": 0}
+
+    def run(i: int) -> None:
+        with lock:
             state["waiting"] -= 1
             left = None if seconds is None else seconds - (time.perf_counter() - t0)
-            limit = effort if left is None else min(left, left * lanes / (state["waiting"] + state["running"] + 1))
+            limit = None if left is None else min(left, headroom * left * lanes / (state["waiting"] + state["running"] + 1))
             state["running"] += 1
         try:
-            if limit > 0:
-                out[i] = _solve(instances[i], hints[i], sets[i], limit, seconds is None, seed, spent[i])
+            if limit is None or limit > 0:
+                job(i, limit)
         finally:
             with lock:
                 state["running"] -= 1
 
-    # CP-SAT releases the interpreter while it solves: two 1-worker solves on two cores take about
-    # half the time of one after the other (9-30), where one solve with 2 workers is slower still
-    with ThreadPoolExecutor(max(1, min(lanes, len(todo)))) as pool:
-        list(pool.map(attempt, todo))
-    return out
+    # two 1-worker CP-SAT solves on two cores take about half the time of one after the other
+    # (9-30), where one solve with 2 (interleaved) workers is slower still; the 9-40 enumerations
+    # take 3.5-3.8 s on two threads against 6.0-6.7 s on one
+    with ThreadPoolExecutor(max(1, min(lanes, len(order)))) as pool:
+        list(pool.map(run, order))
 
 
 def _solve(inst: Instance, hint, sets, limit: float, deterministic: bool, seed: int, enumeration: float) -> Attempt:

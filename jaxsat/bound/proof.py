@@ -15,7 +15,11 @@ from CP-SAT's best schedule where that is better than its hint (an `Attempt` wit
 
 Effort: the enumeration is capped by its work (exact.py WORK_PER_SET); with a time limit each instance's
 enumeration and solve also get a deadline; without one CP-SAT gets `effort` deterministic
-seconds, so the same inputs give the same proofs on any machine.
+seconds, so the same inputs give the same proofs on any machine, on any number of lanes.
+
+Lanes: the solve runs one enumeration, then one CP-SAT attempt (1 worker), per core at a time, in
+threads, so no core idles through the proofs (`prove_all(lanes=...)`; the pipeline gives one per
+core it may use).
 """
 
 from __future__ import annotations

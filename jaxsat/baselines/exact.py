@@ -632,10 +632,11 @@ def _ortools_version() -> str:
 
 # The enumeration may do this much work (states kept x the orbit's windows: 0.1-0.2 s per million
 # on 9-30, 0.06-0.1 s on 9-40) per window set allowed, over all orbits: the default 150,000 sets
-# allow 15 million, ~1.5 s, and a dense instance is turned down within that (9-50, 9-60:
-# 0.5-0.9 s). The 9-20 files took 19-64 thousand, the 9-30 files 0.21-1.6 million, the 9-40 files
-# 3-23 million (with no cap on the sets).
-WORK_PER_SET = 100
+# allow 30 million, ~2 s, and a dense instance is turned down within that (9-50, 9-60: 0.6-2.1 s).
+# The 9-20 files took 19-64 thousand, the 9-30 files 0.21-1.6 million, the 9-40 files 3-23
+# million (with no cap on the sets). At 100 two 9-40 files (95 and 137 thousand sets, proven in
+# 12-15 s) were turned down for their work, not their sets.
+WORK_PER_SET = 200
 # A task with more windows than this has no exact objective in the model (`max_subset_orbits`:
 # one boolean per subset of them): such an instance cannot be proven, and is not tried.
 MAX_TASK_WINDOWS = 10

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from jaxsat.baselines.exact import MAX_TASK_WINDOWS, instance_window_sets
+from jaxsat.baselines.exact import MAX_TASK_WINDOWS, instance_window_sets, solve_exact
 from jaxsat.baselines.greedy import greedy_windows
 from jaxsat.bound.proof import prove, prove_all
 from jaxsat.check import check_schedule, expected_value
@@ -168,3 +168,20 @@ def test_an_unproven_attempt_better_than_greedy_is_where_the_search_starts(monke
     assert r.report.value >= best.value - 1e-12 and check_schedule(inst, r.document).feasible
     assert solver["proof"]["status"] == "FEASIBLE" and "bound" not in solver["proof"]
     assert solver["bound"]["method"] == "lagrange" and solver["times"]["proof_seconds"] == best.seconds
+
+
+def test_a_timed_attempt_keeps_to_its_limit_model_building_included():
+    # a 9-40 file: 59,558 window sets, a model that takes about a second to build, and CP-SAT needs
+    # several seconds to prove it, so the limit is what stops it
+    inst = load_instance(DATA / "sets" / "9-40" / "9-40_s0_09.json")
+    sets = instance_window_sets(inst, 150_000)
+    assert sets is not None
+    hint = greedy_windows(inst)
+    runs = [solve_exact(inst, time_limit=2.5, workers=1, model_kind="sets", max_subset_orbits=MAX_TASK_WINDOWS, hint=hint,
+                        window_sets=sets, limit_includes_build=flag) for flag in (False, True)]
+    assert all(r.status != "OPTIMAL" for r in runs)
+    plain, counted = (r.document["solver"]["times"] for r in runs)
+    assert plain["solve_seconds"] >= 2.4  # CP-SAT had the whole limit
+    assert counted["build_seconds"] > 0.1
+    # CP-SAT had what the building left (or nothing), plus its own start-up
+    assert counted["solve_seconds"] <= max(0.0, 2.5 - counted["build_seconds"]) + 0.5

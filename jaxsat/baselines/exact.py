@@ -165,6 +165,7 @@ def solve_exact(
     hint: list[list[int]] | None = None,
     details: dict | None = None,
     window_sets: list[list[tuple[int, ...]]] | None = None,
+    limit_includes_build: bool = False,
 ) -> ExactResult:
     """Solve `inst`; `model_kind` is "auto" (flow where every orbit has fixed windows, else sets
     where every orbit enumerates within `max_sets`, else circuit), "sets" or "flow" (an error if it
@@ -172,7 +173,9 @@ def solve_exact(
     greedy's), given to the solver as its first solution to try. `details`: extra fields for the
     schedule's solver block (the CLI's Lagrangian bound). `window_sets`: every orbit's
     `orbit_window_sets`, already enumerated (bound/proof.py): the sets model on them, whatever
-    `model_kind` says.
+    `model_kind` says. `limit_includes_build`: a wall-clock `time_limit` counts the model's
+    building too (CP-SAT gets what is left; the proofs' shares, where building a 100,000-set model
+    takes 1-2 s), else CP-SAT gets all of it.
 
     With `deterministic`, "auto" never picks flow: SCIP has no deterministic time limit, so a flow
     solve stopped by its limit is not reproducible (one that finishes is)."""
@@ -181,7 +184,7 @@ def solve_exact(
     t_build = time.perf_counter()
     if window_sets is not None:  # the sets model, whatever `model_kind` says
         return _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, max_subset_orbits, hint, t_build,
-                            details or {})
+                            details or {}, limit_includes_build)
     if model_kind == "flow" and deterministic:
         raise ValueError("the flow model (SCIP) has no deterministic time limit; use sets or circuit")
     if model_kind == "flow" or (model_kind == "auto" and not deterministic):
@@ -207,7 +210,7 @@ def solve_exact(
                 raise ValueError(f"{inst.name}: an orbit has more than {max_sets} window sets; use the circuit model")
             window_sets = None
     return _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, max_subset_orbits, hint, t_build,
-                        details or {})
+                        details or {}, limit_includes_build)
 
 
 EXACT_MODELS = ("auto", "sets", "flow", "circuit")
@@ -235,7 +238,7 @@ def _task_terms(inst: Instance, observed: Iterable[tuple[int, int]], max_subset_
 
 
 def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, max_subset_orbits, hint, t_build,
-                 extra: dict) -> ExactResult:
+                 extra: dict, limit_includes_build: bool = False) -> ExactResult:
     """The sets model (`window_sets` given) or the circuit model, solved by CP-SAT."""
     from ortools.sat.python import cp_model
 
@@ -303,7 +306,7 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ma
     if deterministic:
         params.max_deterministic_time = time_limit
     else:
-        params.max_time_in_seconds = time_limit
+        params.max_time_in_seconds = max(0.0, time_limit - (time.perf_counter() - t_build)) if limit_includes_build else time_limit
     build_seconds = time.perf_counter() - t_build
     t0 = time.perf_counter()
     code = solver.Solve(model)
@@ -811,12 +814,17 @@ class _Level:
 
 def _orbit_sets(model, sets: list[tuple[int, ...]], k: int, w: int, chosen: dict) -> list[tuple[tuple[int, ...], object]]:
     """Exactly one window set per orbit; window j is observed iff the chosen set holds it."""
+    from ortools.sat.python import cp_model
+
     picks = [(seq, model.NewBoolVar(f"set_{k}_{n}")) for n, seq in enumerate(sets)]
     model.AddExactlyOne(lit for _, lit in picks)
+    holding: list[list] = [[] for _ in range(w)]  # one pass over the sets, not one per window
+    for seq, lit in picks:
+        for j in seq:
+            holding[j].append(lit)
     for j in range(w):
-        holding = [lit for seq, lit in picks if j in seq]
-        if holding:
-            chosen[(k, j)] = sum(holding)
+        if holding[j]:
+            chosen[(k, j)] = cp_model.LinearExpr.Sum(holding[j])
     return picks
 
 

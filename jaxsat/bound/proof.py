@@ -138,8 +138,9 @@ def _on_lanes(order: Sequence[int], lanes: int, seconds: float | None, job, head
 
 def _solve(inst: Instance, hint, sets, limit: float, deterministic: bool, seed: int, enumeration: float) -> Attempt:
     t0 = time.perf_counter()
+    # a timed attempt keeps to its share, the model's building included
     r = solve_exact(inst, time_limit=limit, seed=seed, workers=1, deterministic=deterministic, model_kind="sets",
-                    max_subset_orbits=MAX_TASK_WINDOWS, hint=hint, window_sets=sets)
+                    max_subset_orbits=MAX_TASK_WINDOWS, hint=hint, window_sets=sets, limit_includes_build=not deterministic)
     seconds = enumeration + time.perf_counter() - t0
     found = r.windows is not None
     return Attempt(r.status if found else "UNKNOWN", r.windows, r.value if found else 0.0,

@@ -36,9 +36,10 @@ from ..instance import Instance
 # With a time limit, the enumerations of all instances together get at most this share of the
 # proofs' seconds, so an instance too dense to prove costs little of its search's time. At 5 %
 # (before the CP-SAT lanes) a 2 s limit per 9-30 file left each enumeration ~0.03 s of its 0.03-0.13 s
-# (1 of 10 files enumerated) and 10 s per 9-40 file 0.15 s of its 0.2-1.2 s (none); at 20 % 10 and
-# 5 of them are tried; the 9-50 / 9-60 files, too dense (0.3-0.9 s each to find out), lose 6 % of
-# their search's time to it, within the search's spread (docs/RESULTS.md).
+# (1 of 10 files enumerated) and 10 s per 9-40 file 0.15 s of its 0.2-1.2 s (none); at 20 % all
+# of them enumerate; the 9-50 / 9-60 files, too dense (0.6-2.1 s each to find out, exact.py
+# WORK_PER_SET), lose up to this share of the proofs' time, within the search's spread
+# (docs/RESULTS.md, "Two CP-SAT lanes").
 ENUMERATION_SHARE = 0.2
 # A CP-SAT attempt may take this many times its fair share of the lane time left: the attempts go
 # easiest first, and one that needs a little more than its share is worth more than the last, hardest ones.

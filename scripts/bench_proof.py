@@ -59,15 +59,16 @@ def main() -> None:
         span = f", {times[0]:.2f}-{times[-1]:.2f} s" if times else ""
         if done:
             print(f"# {name}: {len(proven)}/{len(done)} proven within {args.seconds:g} s{span}", flush=True)
-        rows += [_lanes_row(name, lanes, args) for lanes in args.lanes]
+        if args.lanes:
+            instances = [load_instance(p) for p in sorted((ROOT / "data" / "sets" / name).glob("*.json"))]
+            hints = [greedy_windows(inst) for inst in instances]  # once per set, not per lane count
+            rows += [_lanes_row(name, instances, hints, lanes, args) for lanes in args.lanes]
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))
 
 
-def _lanes_row(name: str, lanes: int, args) -> dict:
-    instances = [load_instance(p) for p in sorted((ROOT / "data" / "sets" / name).glob("*.json"))]
-    hints = [greedy_windows(inst) for inst in instances]
+def _lanes_row(name: str, instances: list, hints: list, lanes: int, args) -> dict:
     t0 = time.perf_counter()
     attempts = prove_all(instances, hints, args.max_sets, effort=args.effort, lanes=lanes)
     row = {"set": name, "lanes": lanes, "effort": args.effort, "wall_s": time.perf_counter() - t0,

@@ -184,7 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
     exact.add_argument("--deterministic", action="store_true",
                        help="count the limit in CP-SAT's deterministic time: reproducible even when stopped by it "
                             "(auto then never picks flow)")
-    exact.add_argument("--workers", type=int, default=1)
+    exact.add_argument("--workers", type=int, default=1,
+                       help="CP-SAT workers, side by side (interleaved on one thread with --deterministic, so that a "
+                            "stop is reproducible); the flow model runs that many solver processes")
     exact.add_argument("--model", choices=EXACT_MODELS, default="auto",
                        help="orbit model: enumerated window sets (CP-SAT; small orbits), a flow through the window "
                             "graph (SCIP; fixed windows) or a circuit (CP-SAT; any orbit); auto picks flow, else sets, else circuit")

@@ -30,6 +30,22 @@ def test_exact_equals_brute_force(tiny_instances, model_kind):
         assert r.document["solver"]["repaired"] == 0  # the integer model's rounding is conservative
 
 
+@pytest.mark.parametrize("model_kind", ["sets", "circuit"])
+def test_two_cp_sat_workers_prove_the_brute_force_optimum(tiny_instances, model_kind):
+    """Two CP-SAT workers side by side under a wall-clock limit (CP-SAT's parallel search), and
+    interleaved on one thread under a deterministic limit (reproducible wherever they stop): the
+    same proven optimum as brute force either way, and the solver block says which ran."""
+    for inst in tiny_instances[:8]:
+        optimum = brute_force_optimum(inst)
+        for deterministic in (False, True):
+            r = solve_exact(inst, time_limit=20.0, workers=2, deterministic=deterministic, model_kind=model_kind)
+            solver = r.document["solver"]
+            assert solver["workers"] == 2 and solver["interleave_search"] is deterministic
+            assert r.status == "OPTIMAL" and r.value == pytest.approx(optimum, abs=1e-9), (inst.name, deterministic)
+            assert check_schedule(inst, r.document).feasible
+    assert solve_exact(tiny_instances[0], time_limit=20.0, model_kind=model_kind).document["solver"]["interleave_search"] is False
+
+
 def test_flow_model_equals_brute_force_on_fixed_windows():
     """SCIP's flow model: the brute-force optimum, OPTIMAL, on 40 random fixed-window instances
     (binding budgets, arbitrary setups and slews), and hinted with greedy it still proves it."""

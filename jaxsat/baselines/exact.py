@@ -52,11 +52,14 @@ task, no rounded orbit), the checker did not have to repair the solution, and th
 reaches the reported bound within 1e-6 of the largest profit. Otherwise the status says FEASIBLE
 and `not_optimal_because` says why. A model the solver rejects (MODEL_INVALID) is an error.
 
-Reproducibility: CP-SAT's `random_seed` is set and, with `workers` > 1, the workers are interleaved
-(`interleave_search`), so a solve that ends before its limit (OPTIMAL, or proven infeasible) is
-reproducible. A solve stopped by a wall-clock limit may stop at a different point; with
-`deterministic=True` the limit counts CP-SAT's deterministic time instead, and the same seed and
-inputs give the same schedule (here 60 deterministic units took 180-210 wall seconds on 9-20).
+Reproducibility: CP-SAT's `random_seed` is set. With one worker (the default) a solve that ends
+before its limit (OPTIMAL, or proven infeasible) is reproducible; a solve stopped by a wall-clock
+limit may stop at a different point. With `deterministic=True` the limit counts CP-SAT's
+deterministic time instead, and `workers` > 1 are interleaved (`interleave_search`: they take
+turns on one thread), so the same seed and inputs give the same schedule (here 60 deterministic
+units took 180-210 wall seconds on 9-20). Under a wall-clock limit `workers` > 1 run side by side
+(CP-SAT's parallel search, several times faster than interleaving them): the proven value is
+reproducible, but among optima of equal value the schedule is whichever worker found it.
 SCIP is deterministic given its seed (`randomization/randomseedshift`) but has no deterministic
 time limit: "auto" with `deterministic` skips the flow model. With `workers` > 1 the flow model
 runs that many processes and takes the first proof: SCIP with seeds seed, seed + 1, ..., and with
@@ -295,8 +298,14 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ma
     params = solver.parameters
     params.random_seed = solver_seed(seed)
     params.num_workers = workers
-    if workers > 1:
-        params.interleave_search = True
+    # Interleaved workers take turns on one thread: reproducible wherever the search stops, so the
+    # deterministic limit keeps them. Under a wall-clock limit a stop is not reproducible anyway, and
+    # CP-SAT's own parallel workers search side by side: the ten 9-30 files (sets model) are proven
+    # in 19.4 s in all against 92.4 s interleaved (one worker: 16.7 s), and ONERA-50's circuit model
+    # reaches 16.39 in 20 s where one worker finds nothing in 60 s (docs/RESULTS.md, "The exact
+    # reference").
+    interleave = workers > 1 and deterministic
+    params.interleave_search = interleave
     if window_sets is not None:
         # CP-SAT's presolve cost the sets model more than it saved: off, the 9-20 files were proven
         # in 0.1-0.7 s instead of 0.3-3.1 s (one file not within 3 s), the 9-30 files in 1.0-5.4 s
@@ -340,6 +349,7 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ma
         "time_limit": time_limit,
         "deterministic_time": deterministic,
         "workers": workers,
+        "interleave_search": interleave,  # the workers take turns (deterministic limit) or run side by side
         "solver_seed": solver_seed(seed),
         "value_scale": value_scale,
         "orbit_scales": scales or None,

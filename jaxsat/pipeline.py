@@ -22,6 +22,7 @@ files, all stages), compile time excluded.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -88,17 +89,22 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
         open_hints = [attempts[i].windows if b else None if hints is None else hints[i] for i, b in zip(left, better)]
         hint_names = ["cp-sat" if b else "hint" for b in better]
         sub = WarmStart([warm.windows[i] for i in left], [warm.complete[i] for i in left], warm.seconds * len(left) / len(instances))
+        known = [attempts[i].solver_bound if attempts[i] is not None else math.nan for i in left]
         solved = _solve_open([instances[i] for i in left], settings, progress, shape,
-                             open_hints if any(h is not None for h in open_hints) else None, sub, reserve, search_limit, hint_names)
+                             open_hints if any(h is not None for h in open_hints) else None, sub, reserve, search_limit, hint_names,
+                             known)
         for i, r in zip(left, solved):
-            out[i] = _with_attempt(r, attempts[i]) if attempts[i] is not None else r
+            out[i] = _with_solver_bound(_with_attempt(r, attempts[i]), attempts[i]) if attempts[i] is not None else r
     return out
 
 
 def _solve_open(instances: Sequence[Instance], settings: Settings, progress, shape, hints, warm: WarmStart,
-                reserve: float | None, search_limit: float | None, hint_names: Sequence[str] | None = None) -> list[SolveResult]:
+                reserve: float | None, search_limit: float | None, hint_names: Sequence[str] | None = None,
+                known_bounds: Sequence[float] | None = None) -> list[SolveResult]:
     """The search, the improvement pass and the bound of the instances no proof closed; `hint_names`:
-    where each hint came from ("hint": the caller, "cp-sat": a proof attempt's schedule)."""
+    where each hint came from ("hint": the caller, "cp-sat": a proof attempt's schedule);
+    `known_bounds`: per instance a bound already known (an unproven CP-SAT attempt's, NaN: none),
+    which the gap limit's targets take where it is below the Lagrangian one."""
     # Under a time limit the bound's dual step compiles beside the search, so that its share of
     # the limit buys steps (on 21-120 the compile alone took 1.4 s of a 3 s share). Not beside
     # the greedy warm start: its tracing holds the interpreter that greedy's Python loop needs
@@ -112,7 +118,8 @@ def _solve_open(instances: Sequence[Instance], settings: Settings, progress, sha
         return _with_bounds(results, settings, reserve, prepared) if settings.bound_iterations > 0 else results
     starts = warm.windows if settings.warm_start == "greedy" else [[[] for _ in inst.orbits] for inst in instances]
     early = _bounds(instances, starts, [expected_value(inst, w) for inst, w in zip(instances, starts)], settings, reserve)
-    targets = [(1.0 - settings.gap_limit / 100.0) * b.bound for b in early]
+    known = known_bounds if known_bounds is not None else [math.nan] * len(instances)
+    targets = [(1.0 - settings.gap_limit / 100.0) * (min(b.bound, k) if math.isfinite(k) else b.bound) for b, k in zip(early, known)]
     return _attach_bounds(_search(instances, settings, search_limit, progress, warm, targets, shape, hints, hint_names), early,
                           settings)
 
@@ -167,6 +174,24 @@ def _with_attempt(r: SolveResult, attempt) -> SolveResult:
     """An open instance's result with its proof attempt in the solver block (`proof`, `times.proof_seconds`)."""
     info = r.info.replace(details={**r.info.details, "proof": attempt.block()},
                           times={**r.info.times, "proof_seconds": attempt.seconds})
+    return dataclasses.replace(r, document={**r.document, "solver": info.as_dict()}, info=info)
+
+
+def _with_solver_bound(r: SolveResult, attempt) -> SolveResult:
+    """An open instance's result whose bound is CP-SAT's where its unproven attempt left a lower
+    one than the Lagrangian (both are valid, the lower is the one written; the Lagrangian's stays
+    beside it as `lagrange_value`). On 9-40_s0_08 at 10 s per file the attempt stopped 0.11 % above
+    the optimum where the Lagrangian bound was 0.73 % above it (docs/RESULTS.md, "CP-SAT's bound
+    where it stops short of a proof")."""
+    block = r.info.details.get("bound")
+    solver_bound = attempt.solver_bound
+    if block is None or not math.isfinite(solver_bound) or not solver_bound < block["value"]:
+        return r
+    gap = 1.0 - r.report.value / solver_bound if solver_bound > 0 else 0.0
+    tighter = {**block, "method": "cp-sat", "value": solver_bound, "gap": gap, "lagrange_value": block["value"]}
+    if "gap_limit" in block:
+        tighter["within_gap_limit"] = bool(gap <= block["gap_limit"])
+    info = r.info.replace(details={**r.info.details, "bound": tighter})
     return dataclasses.replace(r, document={**r.document, "solver": info.as_dict()}, info=info)
 
 

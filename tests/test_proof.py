@@ -160,7 +160,7 @@ def test_an_unproven_attempt_better_than_greedy_is_where_the_search_starts(monke
     greedy = greedy_windows(inst)
     best = prove(inst, greedy, 20_000)
     assert best is not None and best.value > checked_document(inst, realize(inst, greedy), {"name": "greedy"})[1].value + 1e-6
-    unproven = dataclasses.replace(best, status="FEASIBLE", bound=float("nan"))
+    unproven = dataclasses.replace(best, status="FEASIBLE", solver_bound=float("nan"))
     monkeypatch.setattr(pipeline, "prove_all", lambda instances, *args: [unproven])
     r = solve_instances([inst], FAST)[0]
     solver = r.document["solver"]
@@ -168,6 +168,57 @@ def test_an_unproven_attempt_better_than_greedy_is_where_the_search_starts(monke
     assert r.report.value >= best.value - 1e-12 and check_schedule(inst, r.document).feasible
     assert solver["proof"]["status"] == "FEASIBLE" and "bound" not in solver["proof"]
     assert solver["bound"]["method"] == "lagrange" and solver["times"]["proof_seconds"] == best.seconds
+
+
+def test_an_unproven_attempt_bounds_the_instance_where_it_stopped():
+    """CP-SAT stopped by its effort (the default 2 deterministic seconds) without a proof still
+    bounds the instance: on two 9-30 files it ends FEASIBLE, and its bound is at or above the
+    proven optimum (data/optima.json) and kept in the attempt's block."""
+    optima = json.loads((DATA / "optima.json").read_text())["optima"]
+    names = ["9-30_s0_02", "9-30_s0_07"]
+    instances = [load_instance(DATA / "sets" / "9-30" / f"{name}.json") for name in names]
+    attempts = prove_all(instances, [greedy_windows(inst) for inst in instances], 20_000, effort=2.0, lanes=2)
+    for inst, a in zip(instances, attempts):
+        assert a is not None and a.status == "FEASIBLE" and np.isnan(a.bound), inst.name
+        assert optima[inst.name]["value"] - 1e-9 <= a.solver_bound, inst.name
+        assert a.value <= optima[inst.name]["value"] + 1e-9 and a.block()["solver_bound"] == a.solver_bound
+
+
+@pytest.mark.parametrize("lower", [True, False])
+def test_the_solve_writes_the_lower_of_cp_sats_and_the_lagrangian_bound(monkeypatch, lower):
+    """An open instance whose unproven attempt left a bound below the Lagrangian one gets that
+    bound (method "cp-sat", the Lagrangian's beside it as lagrange_value) and its gap; one whose
+    attempt's bound is above keeps the Lagrangian's."""
+    import jaxsat.pipeline as pipeline
+
+    inst = load_instance(DATA / "sets" / "9-10" / "9-10_s0_06.json")
+    best = prove(inst, greedy_windows(inst), 20_000)  # a valid bound: the proven optimum
+    solver_bound = best.bound if lower else 10.0 * best.bound
+    unproven = dataclasses.replace(best, status="FEASIBLE", solver_bound=solver_bound)
+    monkeypatch.setattr(pipeline, "prove_all", lambda instances, *args: [unproven])
+    r = solve_instances([inst], FAST)[0]
+    bound = r.document["solver"]["bound"]
+    assert r.winner != "proof" and check_schedule(inst, r.document).feasible
+    if lower:
+        assert bound["method"] == "cp-sat" and bound["value"] == solver_bound < bound["lagrange_value"]
+    else:
+        assert bound["method"] == "lagrange" and bound["value"] < solver_bound and "lagrange_value" not in bound
+    assert bound["gap"] == pytest.approx(1.0 - r.report.value / bound["value"], abs=1e-15)
+    assert r.document["solver"]["proof"]["solver_bound"] == solver_bound
+
+
+def test_bound_rows_take_an_unproven_attempts_bound_below_the_lagrangian(monkeypatch):
+    """`jaxsat bound --proof-sets`: an instance whose attempt stopped without a proof, but with a
+    bound below the Lagrangian's, gets that bound and method "cp-sat"."""
+    import jaxsat.bound.rows as rows
+
+    inst = load_instance(DATA / "sets" / "9-10" / "9-10_s0_06.json")
+    best = prove(inst, greedy_windows(inst), 20_000)
+    unproven = dataclasses.replace(best, status="FEASIBLE", solver_bound=best.bound)
+    monkeypatch.setattr(rows, "prove_all", lambda instances, *args, **kw: [unproven])
+    row = rows.bound_rows([inst], None, iterations=20, proof_sets=20_000)[0]
+    assert row["method"] == "cp-sat" and float(row["bound"]) == pytest.approx(best.bound, abs=1e-6)
+    assert float(row["gap"].rstrip("%")) == pytest.approx(100 * (1 - float(row["value"]) / best.bound), abs=1e-3)
 
 
 def test_a_timed_attempt_keeps_to_its_limit_model_building_included():

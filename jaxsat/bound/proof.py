@@ -24,6 +24,7 @@ core it may use).
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Sequence
@@ -53,7 +54,7 @@ class Attempt:
     status: str  # OPTIMAL (certified: a proof), FEASIBLE (a schedule, no proof) or UNKNOWN (neither)
     windows: list[list[int]] | None  # per orbit, the best schedule's window sequence (None: none found)
     value: float  # its checker value (0.0 without one)
-    bound: float  # a proof's: CP-SAT's bound on the float objective (>= value, within its tolerance); else NaN
+    solver_bound: float  # CP-SAT's bound on the float objective (>= value) where it gave one, proof or not; else NaN
     seconds: float  # enumeration and solve
     window_sets: int  # sets in the model (all orbits)
     details: dict  # the solver block's fields of CP-SAT's result (status, model, scales, ...)
@@ -62,12 +63,19 @@ class Attempt:
     def proven(self) -> bool:
         return self.status == "OPTIMAL"
 
+    @property
+    def bound(self) -> float:
+        """A proof's bound (the proven optimum, within its tolerance); NaN without a proof."""
+        return self.solver_bound if self.proven else float("nan")
+
     def block(self) -> dict:
         """The `proof` entry of a schedule's solver block (its seconds go to `times.proof_seconds`)."""
         block = {"method": "cp-sat", "model": "sets", "status": self.status, "value": self.value, "window_sets": self.window_sets,
                  "solver_seed": self.details.get("solver_seed"),
                  "deterministic_time": self.details.get("deterministic_time")}
-        return {**block, "bound": self.bound} if self.proven else block
+        if self.proven:
+            return {**block, "bound": self.bound}
+        return {**block, "solver_bound": self.solver_bound} if math.isfinite(self.solver_bound) else block
 
 
 def prove(inst: Instance, hint: list[list[int]] | None, max_sets: int, seconds: float | None = None,
@@ -144,6 +152,9 @@ def _solve(inst: Instance, hint, sets, limit: float, deterministic: bool, seed: 
                     max_subset_orbits=MAX_TASK_WINDOWS, hint=hint, window_sets=sets, limit_includes_build=not deterministic)
     seconds = enumeration + time.perf_counter() - t0
     found = r.windows is not None
-    return Attempt(r.status if found else "UNKNOWN", r.windows, r.value if found else 0.0,
-                   max(r.value, r.bound) if r.status == "OPTIMAL" else float("nan"), seconds, sum(len(s) for s in sets),
-                   r.document["solver"])
+    # CP-SAT's bound holds wherever it gave one (exact.py: its integer bound plus what the weights'
+    # rounding can hide; NaN where an orbit's numbers were rounded), proof or not: the sets model's
+    # optimum is the instance's (a relaxed task only raises it)
+    solver_bound = max(r.value, r.bound) if found and math.isfinite(r.bound) else float("nan")
+    return Attempt(r.status if found else "UNKNOWN", r.windows, r.value if found else 0.0, solver_bound, seconds,
+                   sum(len(s) for s in sets), r.document["solver"])

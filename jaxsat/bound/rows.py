@@ -56,6 +56,9 @@ def bound_rows(instances: Sequence[Instance], folder: Path | None = None, iterat
         p = proofs[i]
         bound, method, steps, seconds = ((p.bound, "proof", 0, p.seconds) if p is not None else
                                          (lagrange[i].bound, "lagrange", lagrange[i].iterations, lagrange[i].seconds))
+        unproven = attempts[i]
+        if p is None and unproven is not None and unproven.solver_bound < bound:  # CP-SAT stopped below the Lagrangian
+            bound, method = unproven.solver_bound, "cp-sat"
         rows.append({"instance": inst.name, "value": f"{value:.6f}", "bound": f"{bound:.6f}",
                      "gap": f"{100 * (1 - value / bound) if bound > 0 else 0.0:.3f}%", "method": method, "source": source,
                      "iterations": steps, "seconds": f"{seconds:.3f}"})

@@ -53,15 +53,18 @@ def write_instance(path: Path, inst) -> Path:
     return path
 
 
-# Seconds each file takes on one worker (measured; README "Tests"). `make test` runs two xdist
-# workers with --dist loadfile, which hands out whole files in collection order: heaviest first
-# keeps the two workers busy until the end (longest-processing-time-first scheduling).
+# Seconds each file takes on one worker (README "Tests"): session 50's `pytest --durations=80` on 2
+# cores, each file's sum over its slowest tests, rounded up for the tests under that list's 10.8 s.
+# `make test` runs two xdist workers with --dist loadfile, which hands out whole files in
+# collection order: heaviest first keeps the two workers busy until the end
+# (longest-processing-time-first scheduling). test_parallel.py alone is ~1,000 s of the ~3,200.
 FILE_SECONDS = {
-    "test_improve.py": 75, "test_parallel.py": 70, "test_experiment.py": 60, "test_solve.py": 50,
-    "test_paper_regression.py": 42, "test_bad_input.py": 40, "test_baselines.py": 30, "test_bound.py": 30,
-    "test_search.py": 25, "test_rollout.py": 20, "test_eosp.py": 15, "test_bench.py": 13,
-    "test_same_schedules.py": 11, "test_recreate.py": 60, "test_search_bruteforce.py": 10, "test_tree.py": 8,
-    "test_replan.py": 70, "test_compile_cache.py": 30, "test_proof.py": 50,
+    "test_parallel.py": 1000, "test_recreate.py": 500, "test_bound.py": 330, "test_improve.py": 300,
+    "test_replan.py": 260, "test_solve.py": 200, "test_experiment.py": 180, "test_baselines.py": 160,
+    "test_proof.py": 110, "test_paper_regression.py": 65, "test_compile_cache.py": 60, "test_bad_input.py": 60,
+    "test_rollout.py": 50, "test_search.py": 40, "test_same_schedules.py": 30, "test_search_bruteforce.py": 30,
+    "test_trust.py": 30, "test_timed.py": 30, "test_bench.py": 25, "test_eosp.py": 20, "test_cuts.py": 20,
+    "test_tree.py": 10,
 }
 
 

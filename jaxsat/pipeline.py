@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 from .baselines.greedy import greedy_until
 from .bound import compile_in_background, lagrangian_bounds
+from .bound.gap import lower_bound, relative_gap
 from .bound.proof import prove_all
 from .check import document_windows, expected_value
 from .engine import Solver, SolveResult
@@ -119,7 +120,7 @@ def _solve_open(instances: Sequence[Instance], settings: Settings, progress, sha
     starts = warm.windows if settings.warm_start == "greedy" else [[[] for _ in inst.orbits] for inst in instances]
     early = _bounds(instances, starts, [expected_value(inst, w) for inst, w in zip(instances, starts)], settings, reserve)
     known = known_bounds if known_bounds is not None else [math.nan] * len(instances)
-    targets = [(1.0 - settings.gap_limit / 100.0) * (min(b.bound, k) if math.isfinite(k) else b.bound) for b, k in zip(early, known)]
+    targets = [(1.0 - settings.gap_limit / 100.0) * lower_bound(b.bound, k)[0] for b, k in zip(early, known)]
     return _attach_bounds(_search(instances, settings, search_limit, progress, warm, targets, shape, hints, hint_names), early,
                           settings)
 
@@ -184,11 +185,13 @@ def _with_solver_bound(r: SolveResult, attempt) -> SolveResult:
     the optimum where the Lagrangian bound was 0.73 % above it (docs/RESULTS.md, "CP-SAT's bound
     where it stops short of a proof")."""
     block = r.info.details.get("bound")
-    solver_bound = attempt.solver_bound
-    if block is None or not math.isfinite(solver_bound) or not solver_bound < block["value"]:
+    if block is None:
         return r
-    gap = 1.0 - r.report.value / solver_bound if solver_bound > 0 else 0.0
-    tighter = {**block, "method": "cp-sat", "value": solver_bound, "gap": gap, "lagrange_value": block["value"]}
+    bound, method = lower_bound(block["value"], attempt.solver_bound)
+    if method != "cp-sat":
+        return r
+    gap = relative_gap(r.report.value, bound)
+    tighter = {**block, "method": method, "value": bound, "gap": gap, "lagrange_value": block["value"]}
     if "gap_limit" in block:
         tighter["within_gap_limit"] = bool(gap <= block["gap_limit"])
     info = r.info.replace(details={**r.info.details, "bound": tighter})
@@ -204,7 +207,7 @@ def _proven(inst: Instance, proof, settings: Settings, warm: WarmStart, i: int) 
         value = checked_document(inst, realize(inst, warm.windows[i]), {"name": "greedy"})[1].value
         details["warm_start"] = {"name": "greedy", "value": value, "complete": warm.complete[i]}
     details["rollouts_total"] = 0
-    details["bound"] = {"method": "proof", "value": proof.bound, "gap": 1.0 - proof.value / proof.bound if proof.bound > 0 else 0.0}
+    details["bound"] = {"method": "proof", "value": proof.bound, "gap": relative_gap(proof.value, proof.bound)}
     if settings.gap_limit is not None:
         details["bound"].update(gap_limit=settings.gap_limit / 100.0, within_gap_limit=True)
     seconds = greedy_seconds + proof.seconds
@@ -320,7 +323,7 @@ def _attach_bounds(results: list[SolveResult], bounds, settings: Settings) -> li
     """Each result with its bound and the gap 1 - value / bound in its solver block ("bound")."""
     out = []
     for r, b in zip(results, bounds):
-        gap = 1.0 - r.report.value / b.bound if b.bound > 0 else 0.0
+        gap = relative_gap(r.report.value, b.bound)
         block = {"method": "lagrange", "value": b.bound, "gap": gap, "iterations": b.iterations, "memory_labels": b.labels,
                  "orbit_term": b.orbit_term, "grid_step": b.grid_step}
         if settings.gap_limit is not None:  # the bound came first, from the warm start; was the limit met?

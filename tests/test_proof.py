@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from jaxsat.baselines.exact import MAX_TASK_WINDOWS, instance_window_sets, solve_exact
 from jaxsat.baselines.greedy import greedy_windows
+from jaxsat.bound.gap import lower_bound, relative_gap
 from jaxsat.bound.proof import prove, prove_all
 from jaxsat.check import check_schedule, expected_value
 from jaxsat.instance import load_instance
@@ -205,6 +206,15 @@ def test_the_solve_writes_the_lower_of_cp_sats_and_the_lagrangian_bound(monkeypa
         assert bound["method"] == "lagrange" and bound["value"] < solver_bound and "lagrange_value" not in bound
     assert bound["gap"] == pytest.approx(1.0 - r.report.value / bound["value"], abs=1e-15)
     assert r.document["solver"]["proof"]["solver_bound"] == solver_bound
+
+
+def test_the_lower_of_two_bounds_is_written_and_nan_is_none():
+    """Both bounds hold, so the lower is written; an attempt that left no bound (NaN) never wins,
+    nor does one above the Lagrangian's or equal to it."""
+    assert lower_bound(10.0, float("nan")) == (10.0, "lagrange")
+    assert lower_bound(10.0, 9.5) == (9.5, "cp-sat")
+    assert lower_bound(10.0, 10.0) == (10.0, "lagrange") and lower_bound(10.0, 12.0) == (10.0, "lagrange")
+    assert relative_gap(9.0, 10.0) == pytest.approx(0.1) and relative_gap(0.0, 0.0) == 0.0
 
 
 def test_bound_rows_take_an_unproven_attempts_bound_below_the_lagrangian(monkeypatch):

@@ -2,6 +2,7 @@
 
 - `lagrange`: Lagrangian decomposition by orbit (task prices, one longest-path DP per orbit, budget
   prices), minimised by subgradient steps in JAX over every orbit of every instance at once;
+- `gap`: a schedule's gap to a bound, and the lower of two valid bounds;
 - `rows`: what `jaxsat bound` prints (a schedule's value, the bound, the gap).
 """
 

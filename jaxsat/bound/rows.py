@@ -12,6 +12,7 @@ from ..check import check_schedule, document_windows, expected_value, load_sched
 from ..errors import InstanceError
 from ..instance import Instance
 from ..parallel.devices import available_cores
+from .gap import lower_bound, relative_gap
 from .lagrange import lagrangian_bounds
 from .proof import prove_all
 
@@ -56,11 +57,10 @@ def bound_rows(instances: Sequence[Instance], folder: Path | None = None, iterat
         p = proofs[i]
         bound, method, steps, seconds = ((p.bound, "proof", 0, p.seconds) if p is not None else
                                          (lagrange[i].bound, "lagrange", lagrange[i].iterations, lagrange[i].seconds))
-        unproven = attempts[i]
-        if p is None and unproven is not None and unproven.solver_bound < bound:  # CP-SAT stopped below the Lagrangian
-            bound, method = unproven.solver_bound, "cp-sat"
+        if p is None and attempts[i] is not None:  # an unproven attempt's CP-SAT bound, where it is the lower
+            bound, method = lower_bound(bound, attempts[i].solver_bound)
         rows.append({"instance": inst.name, "value": f"{value:.6f}", "bound": f"{bound:.6f}",
-                     "gap": f"{100 * (1 - value / bound) if bound > 0 else 0.0:.3f}%", "method": method, "source": source,
+                     "gap": f"{100 * relative_gap(value, bound):.3f}%", "method": method, "source": source,
                      "iterations": steps, "seconds": f"{seconds:.3f}"})
     return rows
 

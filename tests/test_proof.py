@@ -4,6 +4,7 @@ an instance the proof cannot take is solved as before."""
 
 import dataclasses
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from jaxsat.bound.gap import lower_bound, relative_gap
 from jaxsat.bound.proof import prove, prove_all
 from jaxsat.check import check_schedule, expected_value
 from jaxsat.instance import load_instance
+from jaxsat.parallel.lanes import run_on_lanes
 from jaxsat.pipeline import solve_instances
 from jaxsat.schedule import checked_document, realize
 from jaxsat.settings import Settings
@@ -229,6 +231,28 @@ def test_bound_rows_take_an_unproven_attempts_bound_below_the_lagrangian(monkeyp
     row = rows.bound_rows([inst], None, iterations=20, proof_sets=20_000)[0]
     assert row["method"] == "cp-sat" and float(row["bound"]) == pytest.approx(best.bound, abs=1e-6)
     assert float(row["gap"].rstrip("%")) == pytest.approx(100 * (1 - float(row["value"]) / best.bound), abs=1e-3)
+
+
+def test_lanes_share_the_budget_and_skip_jobs_past_it():
+    """Untimed, every job runs with no limit; timed, a job's limit is its share of the lane time
+    left (2 lanes, 4 jobs, 1 s: the first two get 0.5 s), never above what is left; a job that
+    finds the budget spent is skipped."""
+    calls: list = []
+
+    def job(i, limit):
+        calls.append((i, limit))
+        time.sleep(0.05)
+
+    run_on_lanes([3, 1, 0, 2], 2, None, job)
+    assert sorted(calls) == [(0, None), (1, None), (2, None), (3, None)] and calls[0][0] in (3, 1)
+    calls.clear()
+    run_on_lanes(range(4), 2, 1.0, job)
+    limits = dict(calls)
+    assert sorted(limits) == [0, 1, 2, 3] and all(0 < v <= 1.0 for v in limits.values())
+    assert limits[0] == pytest.approx(0.5, abs=0.02) and limits[1] == pytest.approx(0.5, abs=0.02)
+    calls.clear()
+    run_on_lanes([0, 1], 1, 0.0, job)
+    assert calls == []
 
 
 def test_a_timed_attempt_keeps_to_its_limit_model_building_included():

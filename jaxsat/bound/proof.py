@@ -25,14 +25,13 @@ core it may use).
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 from ..baselines.exact import MAX_TASK_WINDOWS, instance_window_sets, solve_exact
 from ..instance import Instance
+from ..parallel.lanes import run_on_lanes
 
 # With a time limit, the enumerations of all instances together get at most this share of the
 # proofs' seconds, so an instance too dense to prove costs little of its search's time. At 5 %
@@ -106,43 +105,15 @@ def prove_all(instances: Sequence[Instance], hints: Sequence[list[list[int]] | N
         spent[i] = time.perf_counter() - e0
 
     by_windows = sorted(range(len(instances)), key=lambda i: sum(o.num_windows for o in instances[i].orbits))
-    _on_lanes(by_windows, lanes, None if seconds is None else ENUMERATION_SHARE * seconds, enumerate_sets)
+    run_on_lanes(by_windows, lanes, None if seconds is None else ENUMERATION_SHARE * seconds, enumerate_sets)
     out: list[Attempt | None] = [None] * len(instances)
 
     def attempt(i: int, limit: float | None) -> None:
         out[i] = _solve(instances[i], hints[i], sets[i], effort if limit is None else limit, seconds is None, seed, spent[i])
 
     todo = sorted((i for i, s in enumerate(sets) if s is not None), key=lambda i: sum(len(s) for s in sets[i]))
-    _on_lanes(todo, lanes, None if seconds is None else seconds - (time.perf_counter() - t0), attempt, ATTEMPT_HEADROOM)
+    run_on_lanes(todo, lanes, None if seconds is None else seconds - (time.perf_counter() - t0), attempt, ATTEMPT_HEADROOM)
     return out
-
-
-def _on_lanes(order: Sequence[int], lanes: int, seconds: float | None, job, headroom: float = 1.0) -> None:
-    """Run `job(i, limit)` for every i of `order`, in that order, on `lanes` threads. With `seconds`
-    for them all, `limit` is `headroom` x the job's share of the lane time left (wall seconds left x
-    lanes over the jobs waiting and running), at most the seconds left; a job that finds the time
-    gone is skipped. Without, `limit` is None."""
-    t0 = time.perf_counter()
-    lock, state = threading.Lock(), {"waiting": len(order), "running": 0}
-
-    def run(i: int) -> None:
-        with lock:
-            state["waiting"] -= 1
-            left = None if seconds is None else seconds - (time.perf_counter() - t0)
-            limit = None if left is None else min(left, headroom * left * lanes / (state["waiting"] + state["running"] + 1))
-            state["running"] += 1
-        try:
-            if limit is None or limit > 0:
-                job(i, limit)
-        finally:
-            with lock:
-                state["running"] -= 1
-
-    # two 1-worker CP-SAT solves on two cores take about half the time of one after the other
-    # (9-30), where one solve with 2 (interleaved) workers is slower still; the 9-40 enumerations
-    # take 3.5-3.8 s on two threads against 6.0-6.7 s on one
-    with ThreadPoolExecutor(max(1, min(lanes, len(order)))) as pool:
-        list(pool.map(run, order))
 
 
 def _solve(inst: Instance, hint, sets, limit: float, deterministic: bool, seed: int, enumeration: float) -> Attempt:

@@ -3,6 +3,7 @@ split of instance files over processes (a small TCP protocol of our own).
 
 - `devices`: how many XLA devices (one host device per CPU core by default), fixed before JAX starts;
 - `layout`: a bucket's search sharded over a `Mesh` — instances split, or one instance's rollout lanes;
+- `lanes`: jobs on one thread per core within a shared wall-clock budget (the CP-SAT proofs);
 - `processes`: the group of processes (join, agree on files and settings, report the end) and each
   process's share of the files.
 """

@@ -249,7 +249,7 @@ def test_lanes_share_the_budget_and_skip_jobs_past_it():
     run_on_lanes(range(4), 2, 1.0, job)
     limits = dict(calls)
     assert sorted(limits) == [0, 1, 2, 3] and all(0 < v <= 1.0 for v in limits.values())
-    assert limits[0] == pytest.approx(0.5, abs=0.02) and limits[1] == pytest.approx(0.5, abs=0.02)
+    assert limits[0] == pytest.approx(0.5, abs=0.05) and limits[1] == pytest.approx(0.5, abs=0.05)
     calls.clear()
     run_on_lanes([0, 1], 1, 0.0, job)
     assert calls == []

@@ -442,6 +442,7 @@ def test_solve_writes_the_bound_and_a_gap_that_equals_the_files(tmp_path, capsys
             assert bound["value"] >= doc["expected_value"] - 1e-9
             assert bound["gap"] == pytest.approx(1 - doc["expected_value"] / bound["value"], abs=1e-12)
             assert float(row["gap"]) == pytest.approx(1 - float(row["value"]) / float(row["bound"]), abs=2e-6)
+            assert row["bound_method"] == "lagrange"
             total = sum(load_instance(ROOT / "data" / "sets" / "9-10" / f"{row['instance']}.json").profit)
             scale = 1 / total if normalize else 1.0
             assert float(row["bound"]) == pytest.approx(bound["value"] * scale, abs=1e-6)
@@ -451,7 +452,8 @@ def test_solve_writes_the_bound_and_a_gap_that_equals_the_files(tmp_path, capsys
     assert main(["solve", str(files[0]), "--out", str(out), *budget[:-7], "--bound-iterations", "0", "--devices", "1", "--quiet",
                  "--proof-sets", "0"]) == 0
     assert "bound" not in json.loads((out / f"{load_instance(files[0]).name}.schedule.json").read_text())["solver"]
-    assert next(csv.DictReader(open(out / "summary.csv")))["gap"] == ""
+    assert {k: v for k, v in next(csv.DictReader(open(out / "summary.csv"))).items() if k.startswith(("bound", "gap"))} == {
+        "bound": "", "gap": "", "bound_method": ""}
 
 
 @pytest.mark.parametrize("improve", ["recreate", "orbits"])

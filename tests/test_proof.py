@@ -146,6 +146,7 @@ def test_solve_command_writes_proven_schedules_the_same_twice(tmp_path):
         bound = doc["solver"]["bound"]
         assert float(rows[inst.name]["bound"]) == pytest.approx(bound["value"], abs=1e-6)
         assert float(rows[inst.name]["gap"]) == pytest.approx(1 - doc["expected_value"] / bound["value"], abs=2e-6)
+        assert rows[inst.name]["bound_method"] == bound["method"] == "proof"
         assert doc["solver"]["config"]["proof_sets"] == Settings().proof_sets
     for a, b in zip(docs[0].values(), docs[1].values()):
         for d in (a, b):

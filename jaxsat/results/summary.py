@@ -12,7 +12,8 @@ from pathlib import Path
 from ..errors import InputError
 from .files import csv_text, write_atomic
 
-SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "simulations", "seconds", "feasible", "winner", "bound", "gap")
+SUMMARY_COLUMNS = ("instance", "variant", "value", "rollouts", "simulations", "seconds", "feasible", "winner", "bound", "gap",
+                   "bound_method")
 _REQUIRED_COLUMNS = ("instance", "variant", "value", "rollouts", "seconds", "feasible", "winner")  # older files lack simulations
 
 
@@ -90,6 +91,8 @@ def folder_summary_rows(out: Path) -> list[dict]:
                     # The upper bound (on the value's scale: normalized with it) and 1 - value / bound.
                     "bound": f"{float(bound['value']) * scale:.6f}" if bound else "",
                     "gap": f"{float(bound['gap']):.6f}" if bound else "",
+                    # proof (the proven optimum), cp-sat (an unproven attempt's, below the Lagrangian) or lagrange
+                    "bound_method": bound.get("method", "") if bound else "",
                 }
             )
         except (OSError, ValueError, KeyError, TypeError) as e:

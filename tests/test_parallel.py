@@ -17,7 +17,11 @@ from jaxsat.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 SET_9_10 = sorted((ROOT / "data" / "sets" / "9-10").glob("*.json"))
-ENV = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
+# The subprocesses' `jaxsat solve` runs keep the default caches (conftest.py points them at this
+# run's own folder), the traced programs' too: nothing is monkeypatched there, so a second process
+# reads what the first compiled, as a user's second run does (tests/test_compile_cache.py tests the
+# caches themselves).
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu", "JAXSAT_TRACE_CACHE": "1"}
 
 
 def _python(code: str, timeout: float = 300) -> str:
@@ -152,7 +156,7 @@ def _schedules(folder: Path) -> dict:
 def _solve_cmd(files, out: Path, *extra) -> list[str]:
     return [sys.executable, "-m", "jaxsat", "solve", *map(str, files), "--simulations", "8", "--batch-rollouts", "16",
             "--improve-sweeps", "1", "--improve-simulations", "8", "--improve-batch-rollouts", "16",
-            "--out", str(out), "--quiet", "--no-cache", "--proof-sets", "0", *extra]  # the search's devices, not a proof
+            "--out", str(out), "--quiet", "--proof-sets", "0", *extra]  # the search's devices, not a proof
 
 
 def _free_port() -> int:

@@ -188,17 +188,39 @@ def test_an_unproven_attempt_bounds_the_instance_where_it_stopped():
         assert a.value <= optima[inst.name]["value"] + 1e-9 and a.block()["solver_bound"] == a.solver_bound
 
 
-@pytest.mark.parametrize("lower", [True, False])
-def test_the_solve_writes_the_lower_of_cp_sats_and_the_lagrangian_bound(monkeypatch, lower):
+def test_cp_sat_stopped_without_a_solution_bounds_only_once_it_has_loaded_the_model():
+    """CP-SAT stopped before it loaded the model (a zero limit) reports 0, no bound: none is kept
+    (NaN, and the attempt's block has no solver_bound); stopped after (UNKNOWN, no schedule), its
+    bound holds: at or above the proven optimum, and kept."""
+    optima = json.loads((DATA / "optima.json").read_text())["optima"]
+    inst = load_instance(DATA / "sets" / "9-30" / "9-30_s0_05.json")
+    sets = instance_window_sets(inst, 20_000)
+    unloaded = solve_exact(inst, time_limit=0.0, model_kind="sets", window_sets=sets, max_subset_orbits=MAX_TASK_WINDOWS)
+    assert unloaded.status == "UNKNOWN" and np.isnan(unloaded.bound) and unloaded.document["solver"]["best_bound"] is None
+    for limit in (0.01, 0.2):
+        r = solve_exact(inst, time_limit=limit, deterministic=True, model_kind="sets", window_sets=sets,
+                        max_subset_orbits=MAX_TASK_WINDOWS)
+        assert r.status == "UNKNOWN" and r.windows is None, limit
+        assert optima[inst.name]["value"] - 1e-9 <= r.bound < np.inf and r.document["solver"]["best_bound"] == r.bound
+    attempt = prove_all([inst], [None], 20_000, effort=0.01)[0]
+    assert attempt.status == "UNKNOWN" and attempt.solver_bound >= optima[inst.name]["value"] - 1e-9
+    assert attempt.block()["solver_bound"] == attempt.solver_bound and np.isnan(attempt.bound)
+
+
+@pytest.mark.parametrize("lower, status", [(True, "FEASIBLE"), (False, "FEASIBLE"), (True, "UNKNOWN")])
+def test_the_solve_writes_the_lower_of_cp_sats_and_the_lagrangian_bound(monkeypatch, lower, status):
     """An open instance whose unproven attempt left a bound below the Lagrangian one gets that
-    bound (method "cp-sat", the Lagrangian's beside it as lagrange_value) and its gap; one whose
-    attempt's bound is above keeps the Lagrangian's."""
+    bound (method "cp-sat", the Lagrangian's beside it as lagrange_value) and its gap, whether the
+    attempt found a schedule (FEASIBLE) or not (UNKNOWN); one whose attempt's bound is above keeps
+    the Lagrangian's."""
     import jaxsat.pipeline as pipeline
 
     inst = load_instance(DATA / "sets" / "9-10" / "9-10_s0_06.json")
     best = prove(inst, greedy_windows(inst), 20_000)  # a valid bound: the proven optimum
     solver_bound = best.bound if lower else 10.0 * best.bound
-    unproven = dataclasses.replace(best, status="FEASIBLE", solver_bound=solver_bound)
+    unproven = dataclasses.replace(best, status=status, solver_bound=solver_bound)
+    if status == "UNKNOWN":
+        unproven = dataclasses.replace(unproven, windows=None, value=0.0)
     monkeypatch.setattr(pipeline, "prove_all", lambda instances, *args: [unproven])
     r = solve_instances([inst], FAST)[0]
     bound = r.document["solver"]["bound"]

@@ -126,7 +126,7 @@ class ExactResult:
     document: dict  # checked jaxsat.schedule.v1 document
     status: str  # OPTIMAL, FEASIBLE, INFEASIBLE, UNKNOWN, MODEL_INVALID
     value: float  # the checker's value of the schedule
-    bound: float  # CP-SAT's best bound on the (possibly relaxed) objective; NaN when it found no solution
+    bound: float  # CP-SAT's best bound on the (possibly relaxed) objective, with or without a solution; NaN where none
     seconds: float
     relaxed_tasks: list[int] = field(default_factory=list)
     model: str = "circuit"  # which orbit model was used: "sets" or "circuit"
@@ -330,10 +330,16 @@ def _solve_cpsat(inst, window_sets, time_limit, seed, workers, deterministic, ma
             windows = [_orbit_order(solver, arcs) for arcs in arcs_of]
         else:
             windows = [next(list(seq) for seq, lit in picks if solver.BooleanValue(lit)) for picks in picks_of]
-        # a bound on the float objective: the integer model's, plus what rounding the weights can hide
-        bound = (solver.BestObjectiveBound() + rounding) / value_scale if not rounded else float("nan")
     else:
         windows = [[] for _ in inst.orbits]
+    # A bound on the float objective: the integer model's, plus what rounding the weights can hide.
+    # CP-SAT's bound holds without a solution too, once it has loaded the model (UNKNOWN: on
+    # 9-40_s0_07, stopped at its share without taking its hint, it had bounded the optimum to
+    # 1e-10, where the Lagrangian bound is 0.26 % above it). Stopped before that (a limit spent on
+    # building the model) it reports 0, no bound at all: no booleans loaded, no bound kept.
+    loaded = solved or solver.ResponseProto().num_booleans > 0
+    bound = (solver.BestObjectiveBound() + rounding) / value_scale if loaded and not rounded else float("nan")
+    if not np.isfinite(bound):
         bound = float("nan")
     plan = realize(inst, windows)
     status, why = _certify(inst, plan, status, bound, relaxed, rounded)
@@ -460,7 +466,7 @@ def _solve_flow(inst, arcs_of, time_limit, seed, workers, max_subset_orbits, hin
     solved = [r for r in runs if r["windows"] is not None]
     best = proved[0] if proved else max(solved, key=lambda r: r["objective"]) if solved else runs[0]
     status = best["status"]
-    bounds = [r["bound"] for r in solved if np.isfinite(r["bound"])]
+    bounds = [r["bound"] for r in runs if np.isfinite(r["bound"])]  # every run's bound holds, solution or not
     bound = best["bound"] if proved else min(bounds) if bounds else float("nan")
     windows = best["windows"] if best["windows"] is not None else [[] for _ in inst.orbits]
     relaxed = best["relaxed"]

@@ -53,7 +53,7 @@ class Attempt:
     status: str  # OPTIMAL (certified: a proof), FEASIBLE (a schedule, no proof) or UNKNOWN (neither)
     windows: list[list[int]] | None  # per orbit, the best schedule's window sequence (None: none found)
     value: float  # its checker value (0.0 without one)
-    solver_bound: float  # CP-SAT's bound on the float objective (>= value) where it gave one, proof or not; else NaN
+    solver_bound: float  # CP-SAT's bound on the float objective (>= value) where it gave one, proof or not, UNKNOWN too; else NaN
     seconds: float  # enumeration and solve
     window_sets: int  # sets in the model (all orbits)
     details: dict  # the solver block's fields of CP-SAT's result (status, model, scales, ...)
@@ -124,8 +124,8 @@ def _solve(inst: Instance, hint, sets, limit: float, deterministic: bool, seed: 
     seconds = enumeration + time.perf_counter() - t0
     found = r.windows is not None
     # CP-SAT's bound holds wherever it gave one (exact.py: its integer bound plus what the weights'
-    # rounding can hide; NaN where an orbit's numbers were rounded), proof or not: the sets model's
-    # optimum is the instance's (a relaxed task only raises it)
-    solver_bound = max(r.value, r.bound) if found and math.isfinite(r.bound) else float("nan")
+    # rounding can hide; NaN where an orbit's numbers were rounded), proof or not, solution or not:
+    # the sets model's optimum is the instance's (a relaxed task only raises it)
+    solver_bound = max(r.value if found else 0.0, r.bound) if math.isfinite(r.bound) else float("nan")
     return Attempt(r.status if found else "UNKNOWN", r.windows, r.value if found else 0.0, solver_bound, seconds,
                    sum(len(s) for s in sets), r.document["solver"])

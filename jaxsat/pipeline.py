@@ -95,7 +95,7 @@ def solve_instances(instances: Sequence[Instance], settings: Settings, progress=
                              open_hints if any(h is not None for h in open_hints) else None, sub, reserve, search_limit, hint_names,
                              known)
         for i, r in zip(left, solved):
-            out[i] = _with_solver_bound(_with_attempt(r, attempts[i]), attempts[i]) if attempts[i] is not None else r
+            out[i] = _with_attempt(r, attempts[i]) if attempts[i] is not None else r
     return out
 
 
@@ -105,7 +105,8 @@ def _solve_open(instances: Sequence[Instance], settings: Settings, progress, sha
     """The search, the improvement pass and the bound of the instances no proof closed; `hint_names`:
     where each hint came from ("hint": the caller, "cp-sat": a proof attempt's schedule);
     `known_bounds`: per instance a bound already known (an unproven CP-SAT attempt's, NaN: none),
-    which the gap limit's targets take where it is below the Lagrangian one."""
+    which the gap limit's targets and the written bound take where it is below the Lagrangian one."""
+    known = known_bounds if known_bounds is not None else [math.nan] * len(instances)
     # Under a time limit the bound's dual step compiles beside the search, so that its share of
     # the limit buys steps (on 21-120 the compile alone took 1.4 s of a 3 s share). Not beside
     # the greedy warm start: its tracing holds the interpreter that greedy's Python loop needs
@@ -116,13 +117,12 @@ def _solve_open(instances: Sequence[Instance], settings: Settings, progress, sha
     if settings.gap_limit is None:
         results = _search(instances, settings, search_limit, progress, warm, shape=shape, hints=hints, hint_names=hint_names)
         prepared = compiling() if compiling is not None else None
-        return _with_bounds(results, settings, reserve, prepared) if settings.bound_iterations > 0 else results
+        return _with_bounds(results, settings, reserve, known, prepared) if settings.bound_iterations > 0 else results
     starts = warm.windows if settings.warm_start == "greedy" else [[[] for _ in inst.orbits] for inst in instances]
     early = _bounds(instances, starts, [expected_value(inst, w) for inst, w in zip(instances, starts)], settings, reserve)
-    known = known_bounds if known_bounds is not None else [math.nan] * len(instances)
     targets = [(1.0 - settings.gap_limit / 100.0) * lower_bound(b.bound, k)[0] for b, k in zip(early, known)]
     return _attach_bounds(_search(instances, settings, search_limit, progress, warm, targets, shape, hints, hint_names), early,
-                          settings)
+                          settings, known)
 
 
 @dataclass
@@ -175,26 +175,6 @@ def _with_attempt(r: SolveResult, attempt) -> SolveResult:
     """An open instance's result with its proof attempt in the solver block (`proof`, `times.proof_seconds`)."""
     info = r.info.replace(details={**r.info.details, "proof": attempt.block()},
                           times={**r.info.times, "proof_seconds": attempt.seconds})
-    return dataclasses.replace(r, document={**r.document, "solver": info.as_dict()}, info=info)
-
-
-def _with_solver_bound(r: SolveResult, attempt) -> SolveResult:
-    """An open instance's result whose bound is CP-SAT's where its unproven attempt left a lower
-    one than the Lagrangian (both are valid, the lower is the one written; the Lagrangian's stays
-    beside it as `lagrange_value`). On 9-40_s0_08 at 10 s per file the attempt stopped 0.11 % above
-    the optimum where the Lagrangian bound was 0.73 % above it (docs/RESULTS.md, "CP-SAT's bound
-    where it stops short of a proof")."""
-    block = r.info.details.get("bound")
-    if block is None:
-        return r
-    bound, method = lower_bound(block["value"], attempt.solver_bound)
-    if method != "cp-sat":
-        return r
-    gap = relative_gap(r.report.value, bound)
-    tighter = {**block, "method": method, "value": bound, "gap": gap, "lagrange_value": block["value"]}
-    if "gap_limit" in block:
-        tighter["within_gap_limit"] = bool(gap <= block["gap_limit"])
-    info = r.info.replace(details={**r.info.details, "bound": tighter})
     return dataclasses.replace(r, document={**r.document, "solver": info.as_dict()}, info=info)
 
 
@@ -304,12 +284,13 @@ def _improve(instances, starts, settings: Settings, devices: int, time_limit: fl
                         progress=progress, targets=targets)
 
 
-def _with_bounds(results: list[SolveResult], settings: Settings, time_limit: float | None, prepared=None) -> list[SolveResult]:
+def _with_bounds(results: list[SolveResult], settings: Settings, time_limit: float | None, known: Sequence[float],
+                 prepared=None) -> list[SolveResult]:
     """Each result with the Lagrangian upper bound of its instance, started from the final
     schedules' marginal values and aimed at their values; `time_limit` caps its seconds."""
     windows = [document_windows(r.document) for r in results]
     bounds = _bounds([r.instance for r in results], windows, [r.report.value for r in results], settings, time_limit, prepared)
-    return _attach_bounds(results, bounds, settings)
+    return _attach_bounds(results, bounds, settings, known)
 
 
 def _bounds(instances, starts, values, settings: Settings, time_limit: float | None, prepared=None):
@@ -319,15 +300,22 @@ def _bounds(instances, starts, values, settings: Settings, time_limit: float | N
                              time_limit=time_limit, starts=starts, prepared=prepared, devices=resolve_devices(settings.devices))
 
 
-def _attach_bounds(results: list[SolveResult], bounds, settings: Settings) -> list[SolveResult]:
-    """Each result with its bound and the gap 1 - value / bound in its solver block ("bound")."""
+def _attach_bounds(results: list[SolveResult], bounds, settings: Settings, known: Sequence[float]) -> list[SolveResult]:
+    """Each result with its bound and the gap 1 - value / bound in its solver block ("bound"): the
+    Lagrangian bound, or `known`'s (an unproven CP-SAT attempt's; NaN: none) where that is lower
+    (both are valid: method "cp-sat", the Lagrangian's beside it as `lagrange_value`). On
+    9-40_s0_08 at 10 s per file the attempt stopped 0.11 % above the optimum where the Lagrangian
+    bound was 0.73 % above it (docs/RESULTS.md, "CP-SAT's bound where it stops short of a proof")."""
     out = []
-    for r, b in zip(results, bounds):
-        gap = relative_gap(r.report.value, b.bound)
-        block = {"method": "lagrange", "value": b.bound, "gap": gap, "iterations": b.iterations, "memory_labels": b.labels,
+    for r, b, k in zip(results, bounds, known):
+        value, method = lower_bound(b.bound, k)
+        gap = relative_gap(r.report.value, value)
+        block = {"method": method, "value": value, "gap": gap, "iterations": b.iterations, "memory_labels": b.labels,
                  "orbit_term": b.orbit_term, "grid_step": b.grid_step}
         if settings.gap_limit is not None:  # the bound came first, from the warm start; was the limit met?
             block.update(gap_limit=settings.gap_limit / 100.0, within_gap_limit=bool(gap <= settings.gap_limit / 100.0))
+        if method == "cp-sat":
+            block["lagrange_value"] = b.bound
         # The limit the user gave (the search's own share stays in search_time_limit).
         limits = {"search_time_limit": r.info.details.get("search_time_limit", r.info.details.get("time_limit")),
                   "time_limit": settings.time_limit}
